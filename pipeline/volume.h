@@ -35,8 +35,18 @@ static inline size_t volume_index(const volume *v, size_t i, size_t j, size_t k)
  * (scl_slope/inter applied). The affine comes from sform if sform_code > 0,
  * else qform if qform_code > 0, else pixdim only (SPEC §2). Every failure is
  * SD_EDATA with "<path>: <what>": missing, truncated, zero or absurd
- * dimensions, unsupported datatype, corrupt gzip, non-finite affine. */
+ * dimensions, unsupported datatype, corrupt gzip, non-finite affine.
+ * (An I/O error other than a missing file is SD_EFAIL. libnifti's reader
+ * sets non-finite float voxels to 0.) */
 sd_status volume_read(const char *path, volume *v, sd_error *err);
+
+/* Validate a NIfTI-1 or NIfTI-2 header held in memory (either byte order):
+ * sizeof_hdr, magic (single-file "n+1" / "n+2" only), dimensions,
+ * datatype, data offset, pixdim and the affine chosen as volume_read
+ * chooses it. The same checks as volume_read; `name` is used in messages.
+ * dim_out and affine_out may be NULL. This is what the fuzz target drives. */
+sd_status volume_parse_header(const void *data, size_t size, const char *name, size_t dim_out[3],
+                              double affine_out[16], sd_error *err);
 
 /* Write NIfTI-1 (.nii or .nii.gz by extension) with sform = qform = the
  * affine (code 2, aligned anatomy), atomically. Labels are written as uint8
