@@ -1,7 +1,9 @@
 /* Indexed triangle meshes in millimetres: shared vertices, faces as vertex
  * index triples wound counter-clockwise seen from outside (normals point out
- * of the bone). File I/O through assimp (PLY binary is the pipeline's
- * default; STL and OBJ by extension), with validation. */
+ * of the bone). File I/O: PLY (the pipeline's default, binary little endian
+ * with double coordinates) by our own reader and writer, exact; other
+ * formats read through assimp; STL and OBJ written by our own writers; all
+ * with validation. */
 #ifndef SADDLE_MESH_H
 #define SADDLE_MESH_H
 
@@ -49,7 +51,9 @@ sd_status mesh_validate(const mesh *m, const char *name, sd_error *err);
 /* Topology: every edge in exactly two faces (closed), each directed edge
  * used once (consistently oriented), vertex links are single fans
  * (manifold). Counts connected components and, for a closed manifold,
- * genus = (2*components - V + E - F) / 2 ... per component sum. */
+ * genus = (2*components - V + E - F) / 2 ... per component sum; for an open
+ * manifold the boundary loops B are counted too, (2C - V + E - F - B) / 2
+ * (a disc has genus 0); -1 when not manifold. V counts referenced vertices. */
 typedef struct {
     int closed, oriented, manifold;
     size_t edges, boundary_edges, nonmanifold_edges, nonmanifold_vertices;
@@ -60,10 +64,16 @@ typedef struct {
 } mesh_topology;
 sd_status mesh_topology_check(const mesh *m, mesh_topology *t, sd_error *err);
 
-/* Read any format assimp knows (the extension or content decides). Faces
- * that are not triangles are an error (SD_EDATA); assimp's vertex-joining
- * step is used so vertices are shared; no other post-processing (no normal
- * generation, no reordering beyond joining). */
+/* Read a mesh (the extension or content decides). PLY (ascii or binary) is
+ * parsed by our own reader: the file's vertex and face order and double
+ * coordinates are kept exactly (this assimp is built with float ai_real,
+ * and its vertex joining would merge the coincident-but-distinct vertices
+ * of the real bone meshes into non-manifold edges). Any other format goes
+ * through assimp with no post-processing; loaders that give every face
+ * corner its own vertex (STL, OBJ) are welded by exact position and faces
+ * this collapses (zero area) are dropped. Faces that are not triangles,
+ * points and lines are an error (SD_EDATA); so is a missing file. Meshes
+ * of one file are concatenated. The result passes mesh_validate. */
 sd_status mesh_read(const char *path, mesh *m, sd_error *err);
 /* Parse a mesh held in memory; hint is a file extension such as "ply". */
 sd_status mesh_read_memory(const void *data, size_t size, const char *hint, mesh *m, sd_error *err);
@@ -73,7 +83,9 @@ sd_status mesh_read_memory(const void *data, size_t size, const char *hint, mesh
 sd_status mesh_write(const char *path, const mesh *m, sd_error *err);
 
 /* Apply a rigid (or any affine) 4x4 row-major transform to every vertex;
- * normals, if present, are recomputed. */
+ * normals, if present, are recomputed. A reflection (det < 0) swaps two
+ * corners of every face so the mesh stays outward-oriented; a singular or
+ * non-affine transform is SD_EDATA. */
 sd_status mesh_transform(mesh *m, const double xf[16], sd_error *err);
 
 #endif
