@@ -29,10 +29,15 @@ all: samples
 	@$(MAKE) --no-print-directory -f pipeline/Makefile results
 	@echo "saddle: results for $$(ls -d $(OUT)/*/ 2>/dev/null | wc -l) subject(s) in $(OUT)/<id>/ (volume reports: $(OUT)/<id>/volumes/*.json)"
 
+# The sample subjects: the phantom of SPEC §10 and, where ../shared has the
+# real bone meshes, the same bones voxelised as a reference and a detail scan.
 samples:
 	@if [ -z "$$(ls $(SUBJECTS)/*/reference.nii.gz 2>/dev/null)" ]; then \
-	  echo "saddle: no subjects in $(SUBJECTS)/; generating the phantom as $(SUBJECTS)/phantom"; \
-	  mkdir -p $(SUBJECTS) && $(RUN) $(BIN)/saddle-phantom --seed 1 $(SUBJECTS)/phantom; \
+	  echo "saddle: no subjects in $(SUBJECTS)/; generating the sample subjects"; \
+	  mkdir -p $(SUBJECTS) && $(RUN) $(BIN)/saddle-phantom --seed 1 $(SUBJECTS)/phantom && \
+	  if [ -d $(SHARED)/data/opensim-hand ]; then \
+	    $(RUN) scripts/real-subject $(BIN) $(SHARED)/data/opensim-hand $(SUBJECTS)/opensim-hand; \
+	  fi; \
 	fi
 
 results: $(foreach id,$(ids),$(OUT)/$(id)/volumes/reference.json $(OUT)/$(id)/volumes/detail.json)
