@@ -27,7 +27,7 @@ ids := $(patsubst $(SUBJECTS)/%/reference.nii.gz,%,$(wildcard $(SUBJECTS)/*/refe
 # With no subject yet, make the sample subject first, then re-read the tree.
 all: samples
 	@$(MAKE) --no-print-directory -f pipeline/Makefile results
-	@echo "saddle: results for $$(ls -d $(OUT)/*/ 2>/dev/null | wc -l) subject(s) in $(OUT)/<id>/ (volume reports: $(OUT)/<id>/volumes/*.json)"
+	@echo "saddle: results are in $(OUT)/:"; for d in $(OUT)/*/; do [ -d "$$d" ] && echo "  $$d  (volumes/: cleaned label volumes and their reports)"; done; true
 
 # The sample subjects: the phantom of SPEC §10 and, where ../shared has the
 # real bone meshes, the same bones voxelised as a reference and a detail scan.
