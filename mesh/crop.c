@@ -1,0 +1,246 @@
+#include "crop.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "spatial_grid.h"
+
+void crop_defaults(crop_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->mode = CROP_DISTANCE;
+    p->distance = 4.0;
+}
+
+typedef struct {
+    uint32_t a, b, face;
+} edge_rec;
+
+static int edge_cmp(const void *x, const void *y)
+{
+    const edge_rec *p = x, *q = y;
+    if (p->a != q->a)
+        return p->a < q->a ? -1 : 1;
+    if (p->b != q->b)
+        return p->b < q->b ? -1 : 1;
+    return p->face < q->face ? -1 : p->face > q->face;
+}
+
+static uint32_t uf_find(uint32_t *parent, uint32_t x)
+{
+    while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    return x;
+}
+
+static void uf_union(uint32_t *parent, uint32_t x, uint32_t y)
+{
+    x = uf_find(parent, x);
+    y = uf_find(parent, y);
+    if (x == y)
+        return;
+    if (x < y)
+        parent[y] = x;      /* the root is the lowest face index */
+    else
+        parent[x] = y;
+}
+
+sd_status crop_largest_component(const mesh *m, unsigned char *keep, size_t *components, sd_error *err)
+{
+    size_t nf = m->nf, ne = 0;
+    *components = 0;
+    for (size_t t = 0; t < nf; t++)
+        if (keep[t])
+            ne += 3;
+    uint32_t *parent = malloc((nf ? nf : 1) * sizeof *parent);
+    size_t *size = calloc(nf ? nf : 1, sizeof *size);
+    edge_rec *e = malloc((ne ? ne : 1) * sizeof *e);
+    if (!parent || !size || !e) {
+        free(parent);
+        free(size);
+        free(e);
+        return sd_fail(err, SD_EFAIL, "crop: out of memory");
+    }
+    size_t q = 0;
+    for (size_t t = 0; t < nf; t++) {
+        parent[t] = (uint32_t)t;
+        if (!keep[t])
+            continue;
+        for (int k = 0; k < 3; k++) {
+            uint32_t u = m->f[3 * t + k], v = m->f[3 * t + (k + 1) % 3];
+            e[q].a = u < v ? u : v;
+            e[q].b = u < v ? v : u;
+            e[q].face = (uint32_t)t;
+            q++;
+        }
+    }
+    qsort(e, ne, sizeof *e, edge_cmp);
+    for (size_t k = 1; k < ne; k++)
+        if (e[k].a == e[k - 1].a && e[k].b == e[k - 1].b)
+            uf_union(parent, e[k].face, e[k - 1].face);
+    free(e);
+    size_t best_size = 0;
+    uint32_t best = UINT32_MAX;
+    for (size_t t = 0; t < nf; t++)
+        if (keep[t]) {
+            uint32_t r = uf_find(parent, (uint32_t)t);
+            if (size[r]++ == 0)
+                (*components)++;
+        }
+    for (size_t t = 0; t < nf; t++)     /* roots are the lowest face of their component */
+        if (keep[t] && parent[t] == t && size[t] > best_size) {
+            best_size = size[t];
+            best = (uint32_t)t;
+        }
+    for (size_t t = 0; t < nf; t++)
+        if (keep[t])
+            keep[t] = uf_find(parent, (uint32_t)t) == best;
+    free(parent);
+    free(size);
+    return SD_OK;
+}
+
+sd_status crop_extract(const mesh *m, const unsigned char *keep, mesh *out, sd_error *err)
+{
+    memset(out, 0, sizeof *out);
+    uint32_t *map = malloc((m->nv ? m->nv : 1) * sizeof *map);
+    if (!map)
+        return sd_fail(err, SD_EFAIL, "crop: out of memory");
+    for (size_t i = 0; i < m->nv; i++)
+        map[i] = UINT32_MAX;
+    size_t nf = 0;
+    for (size_t t = 0; t < m->nf; t++)
+        if (keep[t]) {
+            nf++;
+            for (int k = 0; k < 3; k++)
+                map[m->f[3 * t + k]] = 0;
+        }
+    size_t nv = 0;
+    for (size_t i = 0; i < m->nv; i++)
+        if (map[i] == 0)
+            map[i] = (uint32_t)nv++;
+    sd_status s = mesh_alloc(out, nv, nf, err);
+    if (s) {
+        free(map);
+        return s;
+    }
+    for (size_t i = 0; i < m->nv; i++)
+        if (map[i] != UINT32_MAX)
+            memcpy(out->v + 3 * (size_t)map[i], m->v + 3 * i, 3 * sizeof(double));
+    size_t q = 0;
+    for (size_t t = 0; t < m->nf; t++)
+        if (keep[t]) {
+            for (int k = 0; k < 3; k++)
+                out->f[3 * q + k] = map[m->f[3 * t + k]];
+            q++;
+        }
+    free(map);
+    return SD_OK;
+}
+
+static void centroid(const mesh *m, size_t t, double c[3])
+{
+    const uint32_t *f = m->f + 3 * t;
+    for (int a = 0; a < 3; a++)
+        c[a] = (m->v[3 * (size_t)f[0] + a] + m->v[3 * (size_t)f[1] + a] + m->v[3 * (size_t)f[2] + a]) / 3.0;
+}
+
+sd_status crop_mesh(const mesh *in, const mesh *opposing, const crop_params *p, mesh *out, crop_report *rep,
+                    sd_error *err)
+{
+    crop_report local;
+    if (!rep)
+        rep = &local;
+    memset(rep, 0, sizeof *rep);
+    memset(out, 0, sizeof *out);
+    rep->faces_in = in->nf;
+    rep->min_distance = INFINITY;
+    sd_status s = SD_OK;
+    if (p->mode == CROP_DISTANCE) {
+        if (!(p->distance > 0) || !isfinite(p->distance))
+            return sd_fail(err, SD_EUSAGE, "crop: distance must be a positive number (got %g)", p->distance);
+        if (!opposing || opposing->nf == 0)
+            return sd_fail(err, SD_EDATA, "crop: the opposing surface has no faces");
+    } else if (p->mode == CROP_BOX) {
+        for (int a = 0; a < 3; a++)
+            if (!(p->box[a] < p->box[a + 3]))
+                return sd_fail(err, SD_EUSAGE, "crop: box lower corner must be below the upper corner on every axis");
+    } else if (p->mode == CROP_SPHERE) {
+        if (!(p->sphere[3] > 0))
+            return sd_fail(err, SD_EUSAGE, "crop: sphere radius must be positive");
+    } else {
+        return sd_fail(err, SD_EUSAGE, "crop: unknown mode");
+    }
+    unsigned char *keep = calloc(in->nf ? in->nf : 1, 1);
+    if (!keep)
+        return sd_fail(err, SD_EFAIL, "crop: out of memory");
+    sgrid g = {0};
+    if (p->mode == CROP_DISTANCE &&
+        (s = sgrid_build_triangles(&g, opposing->v, opposing->nv, opposing->f, opposing->nf, err))) {
+        free(keep);
+        return s;
+    }
+    for (size_t t = 0; t < in->nf; t++) {
+        double c[3];
+        centroid(in, t, c);
+        int sel = 0;
+        if (p->mode == CROP_DISTANCE) {
+            double d;
+            if (sgrid_nearest_triangle(&g, c, p->distance, &d, NULL) != SIZE_MAX) {
+                sel = d < p->distance;
+                if (d < rep->min_distance)
+                    rep->min_distance = d;
+            }
+        } else if (p->mode == CROP_BOX) {
+            sel = c[0] >= p->box[0] && c[0] <= p->box[3] && c[1] >= p->box[1] && c[1] <= p->box[4] &&
+                  c[2] >= p->box[2] && c[2] <= p->box[5];
+        } else {
+            double dx = c[0] - p->sphere[0], dy = c[1] - p->sphere[1], dz = c[2] - p->sphere[2];
+            sel = dx * dx + dy * dy + dz * dz <= p->sphere[3] * p->sphere[3];
+        }
+        keep[t] = (unsigned char)sel;
+        rep->selected += (size_t)sel;
+    }
+    if (rep->selected == 0 && p->mode == CROP_DISTANCE) {
+        /* say how far the surfaces are apart (from a sample of faces) */
+        size_t step = in->nf / 1000 + 1;
+        for (size_t t = 0; t < in->nf; t += step) {
+            double c[3], d;
+            centroid(in, t, c);
+            if (sgrid_nearest_triangle(&g, c, INFINITY, &d, NULL) != SIZE_MAX && d < rep->min_distance)
+                rep->min_distance = d;
+        }
+    }
+    sgrid_free(&g);
+    if (rep->selected == 0) {
+        free(keep);
+        if (p->mode == CROP_DISTANCE)
+            return sd_fail(err, SD_EDATA,
+                           "crop: no face within %g mm of the opposing surface (nearest face centroid about %.3g mm away)",
+                           p->distance, rep->min_distance);
+        return sd_fail(err, SD_EDATA, "crop: no face inside the %s", p->mode == CROP_BOX ? "box" : "sphere");
+    }
+    if ((s = crop_largest_component(in, keep, &rep->components, err))) {
+        free(keep);
+        return s;
+    }
+    for (size_t t = 0; t < in->nf; t++)
+        rep->kept += keep[t];
+    rep->dropped_faces = rep->selected - rep->kept;
+    s = crop_extract(in, keep, out, err);
+    free(keep);
+    if (s)
+        return s;
+    rep->vertices_kept = out->nv;
+    for (size_t t = 0; t < out->nf; t++) {
+        const double *a = out->v + 3 * (size_t)out->f[3 * t], *b = out->v + 3 * (size_t)out->f[3 * t + 1],
+                     *c = out->v + 3 * (size_t)out->f[3 * t + 2];
+        double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+        double n[3] = {ab[1] * ac[2] - ab[2] * ac[1], ab[2] * ac[0] - ab[0] * ac[2], ab[0] * ac[1] - ab[1] * ac[0]};
+        rep->area_kept += 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    }
+    return SD_OK;
+}
