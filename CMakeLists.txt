@@ -55,6 +55,8 @@ target_link_libraries(saddle_sundials INTERFACE
   SUNDIALS::sunmatrixsparse_shared SUNDIALS::sunlinsolklu_shared saddle_suitesparse)
 
 set(SADDLE_DATA_DIR "${CMAKE_SOURCE_DIR}/data")
+# Debian's python3 (not a pyenv one first on PATH): it has numpy, scikit-image, SciPy, VTK.
+find_program(SADDLE_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
 
 # Every stage's executable goes to build/bin so the pipeline finds them in one place.
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)

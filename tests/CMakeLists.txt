@@ -1,7 +1,6 @@
 # Every tests/test_*.c is a C test program, every tests/test_*.py a Python
 # test run with Debian's python3 (which has numpy, scipy, nibabel,
 # scikit-image, VTK). Exit 77 means skipped (e.g. ../shared absent).
-find_program(SADDLE_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
 set(SADDLE_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "the read-only shared folder")
 set(test_env
   "SADDLE_BIN=${CMAKE_BINARY_DIR}/bin"
