@@ -3,6 +3,9 @@
 # under `make -j N`. Run through the root Makefile (`make all`), which builds
 # the executables first and passes BIN.
 #
+#   subjects/<id>/subject.json (optional)
+#        |  saddle-params: one options file per stage, rewritten only when it changes
+#   out/<id>/params/<stage>.args
 #   subjects/<id>/reference.nii.gz, detail.nii.gz   label volumes (SPEC §2)
 #        |  saddle-ingest: labels, largest component, mirror left hands, pad
 #   out/<id>/volumes/{reference,detail}.nii.gz + .json
@@ -20,6 +23,9 @@
 #
 # Later stages (frames, poses, model, equilibrium, experiments) are added here
 # as they land.
+#
+# Every stage runs as $(RUN) <stage> ..., so RUN='srun -n1 --exclusive' hands
+# each one to Slurm; its output goes to out/<id>/logs/<stage>.log.
 
 BIN ?= build/bin
 SUBJECTS ?= subjects
@@ -32,31 +38,6 @@ SHARED ?= ../shared
 .SECONDARY:
 
 ids := $(patsubst $(SUBJECTS)/%/reference.nii.gz,%,$(wildcard $(SUBJECTS)/*/reference.nii.gz))
-
-.PHONY: all samples results status
-
-# With no subject yet, make the sample subject first, then re-read the tree.
-all: samples
-	@$(MAKE) --no-print-directory -f pipeline/Makefile results
-
-# The sample subjects: the phantom of SPEC §10 and, where ../shared has the
-# real bone meshes, the same bones voxelised as a reference and a detail scan.
-samples:
-	@if [ -z "$$(ls $(SUBJECTS)/*/reference.nii.gz 2>/dev/null)" ]; then \
-	  echo "saddle: no subjects in $(SUBJECTS)/; generating the sample subjects"; \
-	  mkdir -p $(SUBJECTS) && $(RUN) $(BIN)/saddle-phantom --seed 1 $(SUBJECTS)/phantom && \
-	  if [ -d $(SHARED)/data/opensim-hand ]; then \
-	    $(RUN) scripts/real-subject $(BIN) $(SHARED)/data/opensim-hand $(SUBJECTS)/opensim-hand; \
-	  fi; \
-	fi
-
-# Surface parameters (SPEC §3); per-subject overrides come with the parameter files of issue 7.
-reference_box = 7
-detail_box = 3
-reference_laplace = 3
-detail_laplace = 1
-cartilage_thickness = 1.2
-crop_distance = 4
 
 label_tz = 1
 label_mc1 = 2
@@ -72,45 +53,79 @@ subject_results = $(OUT)/$(1)/volumes/reference.json $(OUT)/$(1)/volumes/detail.
   $(foreach b,$(detail_bones),$(OUT)/$(1)/surfaces/detail/$(b).quality.json \
                               $(OUT)/$(1)/surfaces/detail/$(b)-cartilage.quality.json)
 
+.PHONY: all samples results status
+
+# With no subject yet, make the sample subjects first, then re-read the tree.
+all: samples
+	@$(MAKE) --no-print-directory -f pipeline/Makefile results
+
 results: $(foreach id,$(ids),$(call subject_results,$(id)))
 	@echo "saddle: results are in $(OUT)/<id>/ for $(words $(ids)) subject(s): $(ids)"
 	@echo "  volumes/   cleaned label volumes and their reports"
 	@echo "  surfaces/  bone surfaces (PLY) of both images, cartilage patches, quality reports"
+	@echo "  logs/      what each stage printed"
 
-# Run one stage with its log in out/<id>/logs/<name>.log; on failure the log is shown.
-# $(call stage,NAME,COMMAND)
+# The sample subjects: the phantom of SPEC §10 and, where ../shared has the
+# real bone meshes, the same bones voxelised as a reference and a detail scan.
+samples:
+	@if [ -z "$$(ls $(SUBJECTS)/*/reference.nii.gz 2>/dev/null)" ]; then \
+	  echo "saddle: no subjects in $(SUBJECTS)/; generating the sample subjects"; \
+	  mkdir -p $(SUBJECTS) && $(RUN) $(BIN)/saddle-phantom --seed 1 $(SUBJECTS)/phantom && \
+	  if [ -d $(SHARED)/data/opensim-hand ]; then \
+	    $(RUN) scripts/real-subject $(BIN) $(SHARED)/data/opensim-hand $(SUBJECTS)/opensim-hand; \
+	  fi; \
+	fi
+
+# Run one stage with its log in out/<id>/logs/<name>.log; on failure the log
+# is shown and <name>.failed marks it for `make status`.
+# $(call stage,NAME,COMMAND)   (COMMAND must not contain a comma: use $(comma))
+comma := ,
 define stage
 	@mkdir -p $(@D) $(OUT)/$*/logs
 	@echo "saddle: $* $(1)"
-	@$(RUN) $(2) > $(OUT)/$*/logs/$(1).log 2>&1 || { cat $(OUT)/$*/logs/$(1).log >&2; exit 1; }
+	@rm -f $(OUT)/$*/logs/$(1).failed
+	@$(RUN) $(2) > $(OUT)/$*/logs/$(1).log 2>&1 || { touch $(OUT)/$*/logs/$(1).failed; cat $(OUT)/$*/logs/$(1).log >&2; exit 1; }
 endef
 
-# Subject options (labels, side) come from subject.json when there is one.
-subject_json = $(wildcard $(SUBJECTS)/$*/subject.json)
-subject_opt = $(if $(subject_json),--subject $(subject_json))
+# The options of stage NAME for this subject, read when the recipe runs.
+args = $$(cat $(OUT)/$*/params/$(1).args)
+
+# Parameters (SPEC §8): when this Makefile is read, saddle-params brings each
+# subject's out/<id>/params/<stage>.args up to date from its subject.json,
+# rewriting only the files whose content changed, so a stage reruns only when
+# its own options change (and `make -q` / `make status` see exactly that).
+# A subject whose subject.json is invalid has its .args files set aside (in
+# params/.kept, mtimes kept, back when it is fixed); its stages then fail
+# with saddle-params' message while `make -k` goes on with the others.
+params_files = ingest smooth-reference smooth-detail correct laplace-reference laplace-detail dilate crop
+subject_json = $(or $(wildcard $(SUBJECTS)/$(1)/subject.json),-)
+$(foreach id,$(ids),$(shell p=$(OUT)/$(id)/params; mkdir -p $$p/.kept $(OUT)/$(id)/logs && \
+  { mv $$p/.kept/*.args $$p/ 2>/dev/null; \
+    $(BIN)/saddle-params $(call subject_json,$(id)) $$p > $(OUT)/$(id)/logs/params.log 2>&1 || \
+    mv $$p/*.args $$p/.kept/ 2>/dev/null; }))
+$(foreach p,$(params_files),$(OUT)/%/params/$(p).args):
+	@cat $(OUT)/$*/logs/params.log >&2; exit 1
 
 # Ingest (SPEC §2): the reference image has all four bones, the detail image TZ and MC1.
-$(OUT)/%/volumes/reference.nii.gz $(OUT)/%/volumes/reference.json: $(SUBJECTS)/%/reference.nii.gz $(BIN)/saddle-ingest
-	@mkdir -p $(@D)
-	$(RUN) $(BIN)/saddle-ingest --bones tz,mc1,mc2,mc3 $(subject_opt) --report $(OUT)/$*/volumes/reference.json $< $(OUT)/$*/volumes/reference.nii.gz
+$(OUT)/%/volumes/reference.nii.gz $(OUT)/%/volumes/reference.json: $(SUBJECTS)/%/reference.nii.gz $(OUT)/%/params/ingest.args $(BIN)/saddle-ingest
+	$(call stage,reference-ingest,$(BIN)/saddle-ingest --bones tz$(comma)mc1$(comma)mc2$(comma)mc3 $(call args,ingest) --report $(OUT)/$*/volumes/reference.json $< $(OUT)/$*/volumes/reference.nii.gz)
 
-$(OUT)/%/volumes/detail.nii.gz $(OUT)/%/volumes/detail.json: $(SUBJECTS)/%/detail.nii.gz $(BIN)/saddle-ingest
-	@mkdir -p $(@D)
-	$(RUN) $(BIN)/saddle-ingest --bones tz,mc1 $(subject_opt) --report $(OUT)/$*/volumes/detail.json $< $(OUT)/$*/volumes/detail.nii.gz
+$(OUT)/%/volumes/detail.nii.gz $(OUT)/%/volumes/detail.json: $(SUBJECTS)/%/detail.nii.gz $(OUT)/%/params/ingest.args $(BIN)/saddle-ingest
+	$(call stage,detail-ingest,$(BIN)/saddle-ingest --bones tz$(comma)mc1 $(call args,ingest) --report $(OUT)/$*/volumes/detail.json $< $(OUT)/$*/volumes/detail.nii.gz)
 
-# Bone surface of one image: $(call bone_surface,IMAGE,BONE)
+# Bone surface of one image (SPEC §3 steps 1-6, 9): $(call bone_surface,IMAGE,BONE)
 define bone_surface
-$(OUT)/%/surfaces/$(1)/$(2)-smooth.nii.gz: $(OUT)/%/volumes/$(1).nii.gz $(BIN)/saddle-smooth
-	$$(call stage,$(1)-$(2)-smooth,$(BIN)/saddle-smooth --label $(label_$(2)) --box $($(1)_box) --report $$(@:.nii.gz=.json) $$< $$@)
+$(OUT)/%/surfaces/$(1)/$(2)-smooth.nii.gz: $(OUT)/%/volumes/$(1).nii.gz $(OUT)/%/params/smooth-$(1).args $(BIN)/saddle-smooth
+	$$(call stage,$(1)-$(2)-smooth,$(BIN)/saddle-smooth --label $(label_$(2)) $(call args,smooth-$(1)) --report $$(@:.nii.gz=.json) $$< $$@)
 
 $(OUT)/%/surfaces/$(1)/$(2)-raw.ply: $(OUT)/%/surfaces/$(1)/$(2)-smooth.nii.gz $(BIN)/saddle-isosurface
 	$$(call stage,$(1)-$(2)-isosurface,$(BIN)/saddle-isosurface --level 0.5 --report $$(@:.ply=.json) $$< $$@)
 
-$(OUT)/%/surfaces/$(1)/$(2)-corrected.ply: $(OUT)/%/surfaces/$(1)/$(2)-raw.ply $(OUT)/%/volumes/$(1).nii.gz $(BIN)/saddle-correct
-	$$(call stage,$(1)-$(2)-correct,$(BIN)/saddle-correct --label $(label_$(2)) --report $$(@:.ply=.json) $(OUT)/$$*/volumes/$(1).nii.gz $$< $$@)
+$(OUT)/%/surfaces/$(1)/$(2)-corrected.ply: $(OUT)/%/surfaces/$(1)/$(2)-raw.ply $(OUT)/%/volumes/$(1).nii.gz $(OUT)/%/params/correct.args $(BIN)/saddle-correct
+	$$(call stage,$(1)-$(2)-correct,$(BIN)/saddle-correct --label $(label_$(2)) $(call args,correct) --report $$(@:.ply=.json) $(OUT)/$$*/volumes/$(1).nii.gz $$< $$@)
 
-$(OUT)/%/surfaces/$(1)/$(2).ply: $(OUT)/%/surfaces/$(1)/$(2)-corrected.ply $(BIN)/saddle-laplace
-	$$(call stage,$(1)-$(2)-laplace,$(BIN)/saddle-laplace --iterations $($(1)_laplace) --report $$(@:.ply=.laplace.json) $$< $$@)
+$(OUT)/%/surfaces/$(1)/$(2).ply: $(OUT)/%/surfaces/$(1)/$(2)-corrected.ply $(OUT)/%/params/laplace-$(1).args $(BIN)/saddle-laplace
+	$$(call stage,$(1)-$(2)-laplace,$(BIN)/saddle-laplace $(call args,laplace-$(1)) --report $$(@:.ply=.laplace.json) $$< $$@)
 
 $(OUT)/%/surfaces/$(1)/$(2).quality.json: $(OUT)/%/surfaces/$(1)/$(2).ply $(OUT)/%/volumes/$(1).nii.gz $(BIN)/saddle-quality
 	$$(call stage,$(1)-$(2)-quality,$(BIN)/saddle-quality --labels $(OUT)/$$*/volumes/$(1).nii.gz --label $(label_$(2)) --report $$@ $$<)
@@ -120,20 +135,26 @@ $(foreach b,$(detail_bones),$(eval $(call bone_surface,detail,$(b))))
 
 # Cartilage of a detail bone (SPEC §3 steps 7-8): $(call cartilage,BONE)
 define cartilage
-$(OUT)/%/surfaces/detail/$(1)-cartilage-full.ply: $(OUT)/%/surfaces/detail/$(1).ply $(BIN)/saddle-dilate
-	$$(call stage,detail-$(1)-dilate,$(BIN)/saddle-dilate --thickness $(cartilage_thickness) --smooth-iterations 1 --report $$(@:.ply=.json) $$< $$@)
+$(OUT)/%/surfaces/detail/$(1)-cartilage-full.ply: $(OUT)/%/surfaces/detail/$(1).ply $(OUT)/%/params/dilate.args $(BIN)/saddle-dilate
+	$$(call stage,detail-$(1)-dilate,$(BIN)/saddle-dilate $(call args,dilate) --smooth-iterations 1 --report $$(@:.ply=.json) $$< $$@)
 
-$(OUT)/%/surfaces/detail/$(1)-cartilage.ply: $(OUT)/%/surfaces/detail/$(1)-cartilage-full.ply $(OUT)/%/surfaces/detail/$(opposing_$(1)).ply $(BIN)/saddle-crop
-	$$(call stage,detail-$(1)-crop,$(BIN)/saddle-crop --distance $(crop_distance) --report $$(@:.ply=.crop.json) $$< $(OUT)/$$*/surfaces/detail/$(opposing_$(1)).ply $$@)
+$(OUT)/%/surfaces/detail/$(1)-cartilage.ply: $(OUT)/%/surfaces/detail/$(1)-cartilage-full.ply $(OUT)/%/surfaces/detail/$(opposing_$(1)).ply $(OUT)/%/params/crop.args $(BIN)/saddle-crop
+	$$(call stage,detail-$(1)-crop,$(BIN)/saddle-crop $(call args,crop) --report $$(@:.ply=.crop.json) $$< $(OUT)/$$*/surfaces/detail/$(opposing_$(1)).ply $$@)
 
 $(OUT)/%/surfaces/detail/$(1)-cartilage.quality.json: $(OUT)/%/surfaces/detail/$(1)-cartilage.ply $(BIN)/saddle-quality
 	$$(call stage,detail-$(1)-cartilage-quality,$(BIN)/saddle-quality --report $$@ $$<)
 endef
 $(foreach b,$(detail_bones),$(eval $(call cartilage,$(b))))
 
+# Per subject, each result: done (up to date), stale (exists, out of date),
+# missing; and the stages whose last run failed.
 status:
 	@for id in $(ids); do \
-	  for f in volumes/reference.json volumes/detail.json; do \
-	    if [ -f $(OUT)/$$id/$$f ]; then s=done; else s=missing; fi; echo "$$id $$f $$s"; \
+	  for f in $(call subject_results,$$id); do \
+	    if [ ! -f $$f ]; then s=missing; \
+	    elif $(MAKE) -q --no-print-directory -f pipeline/Makefile $$f >/dev/null 2>&1; then s=done; \
+	    else s=stale; fi; \
+	    echo "$$id $${f#$(OUT)/$$id/} $$s"; \
 	  done; \
-	done
+	  for l in $(OUT)/$$id/logs/*.failed; do [ -f "$$l" ] && echo "$$id $$(basename $$l .failed) failed (see $${l%.failed}.log)"; done; \
+	done; true
