@@ -1,0 +1,57 @@
+#!/bin/bash
+# The Make DAG (SPEC §8): every stage goes through the RUN launch prefix, a
+# second run does nothing, touching the detail volume reruns only the detail
+# stages, changing one parameter reruns only the stages that read it, and a
+# single file can be built with what it needs.
+set -u
+src=${SADDLE_SOURCE:?} bin=${SADDLE_BIN:?}
+tmp=$(mktemp -d "${SADDLE_TMP:-/tmp}/pipeline.XXXXXX")
+trap 'rm -rf "$tmp"' EXIT
+pass=0 fail=0
+ok() { if eval "$2"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: $1"; fi; }
+
+# The launch prefix records each invocation, then runs it.
+cat > "$tmp/launch" <<SH
+#!/bin/sh
+echo "\$*" >> "$tmp/launched"
+exec "\$@"
+SH
+chmod +x "$tmp/launch"
+pipe() { make --no-print-directory -C "$src" -f pipeline/Makefile BIN="$bin" SUBJECTS="$tmp/subjects" OUT="$tmp/out" RUN="$tmp/launch" "$@"; }
+stages() { sed 's|^[^ ]*/saddle-\([a-z]*\) .*|\1|' "$tmp/launched" | sort | uniq -c | awk '{print $2 "=" $1}' | tr '\n' ' '; }
+
+"$bin/saddle-phantom" --seed 3 "$tmp/subjects/p3" > /dev/null
+pipe all > "$tmp/log1" 2>&1 || { cat "$tmp/log1"; exit 1; }
+echo "first run: $(stages)"
+ok "all 38 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 38 ]'
+ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 ingest=2 isosurface=6 laplace=6 quality=8 smooth=6 " ]'
+ok "cartilage patches and quality reports exist" '[ -s $tmp/out/p3/surfaces/detail/mc1-cartilage.ply ] && [ -s $tmp/out/p3/surfaces/reference/mc3.quality.json ]'
+ok "a log per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 38 ]'
+
+: > "$tmp/launched"
+pipe all > "$tmp/log2" 2>&1
+ok "a second run runs nothing" '[ ! -s $tmp/launched ]'
+pipe status > "$tmp/status"
+ok "status: every result done" '! grep -qv " done$" $tmp/status && [ $(wc -l < $tmp/status) -eq 10 ]'
+
+touch "$tmp/subjects/p3/detail.nii.gz"
+pipe status > "$tmp/status"
+ok "status: the detail results are stale" '[ $(grep -c " stale$" $tmp/status) -eq 5 ] && ! grep -q "reference.* stale" $tmp/status'
+pipe all > "$tmp/log3" 2>&1
+echo "after touching detail.nii.gz: $(stages)"
+ok "touching the detail volume reruns only detail stages" '! grep -q "reference" $tmp/launched && [ $(wc -l < $tmp/launched) -eq 17 ]'
+
+: > "$tmp/launched"
+echo '{"surfaces": {"crop_distance": 5}}' > "$tmp/subjects/p3/subject.json"
+pipe all > "$tmp/log4" 2>&1
+echo "after changing crop_distance: $(stages)"
+ok "a new crop distance reruns crop and the patch quality only" '[ "$(stages)" = "crop=2 quality=2 " ]'
+
+rm -rf "$tmp/out/p3/surfaces"
+: > "$tmp/launched"
+pipe "$tmp/out/p3/surfaces/detail/tz.ply" > "$tmp/log5" 2>&1
+echo "building one file: $(stages)"
+ok "one file builds with exactly what it needs" '[ "$(stages)" = "correct=1 isosurface=1 laplace=1 smooth=1 " ] && [ -s $tmp/out/p3/surfaces/detail/tz.ply ]'
+
+echo "$pass passed, $fail failed"
+[ $fail -eq 0 ]
