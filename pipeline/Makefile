@@ -36,6 +36,7 @@ SHARED ?= ../shared
 .DELETE_ON_ERROR:
 .SUFFIXES:
 .SECONDARY:
+.SECONDEXPANSION:
 
 ids := $(patsubst $(SUBJECTS)/%/reference.nii.gz,%,$(wildcard $(SUBJECTS)/*/reference.nii.gz))
 
@@ -59,11 +60,19 @@ subject_results = $(OUT)/$(1)/volumes/reference.json $(OUT)/$(1)/volumes/detail.
 all: samples
 	@$(MAKE) --no-print-directory -f pipeline/Makefile results
 
-results: $(foreach id,$(ids),$(call subject_results,$(id)))
+results: $(OUT)/summary.csv
 	@echo "saddle: results are in $(OUT)/<id>/ for $(words $(ids)) subject(s): $(ids)"
 	@echo "  volumes/   cleaned label volumes and their reports"
 	@echo "  surfaces/  bone surfaces (PLY) of both images, cartilage patches, quality reports"
-	@echo "  logs/      what each stage printed"
+	@echo "  logs/      what each stage printed and how long it took"
+	@echo "  summary.json; over subjects: $(OUT)/summary.csv"
+
+# Summaries (SPEC §8): per subject, and one table over subjects.
+$(OUT)/%/summary.json: $$(call subject_results,$$*) $(BIN)/saddle-summary
+	$(call stage,summary,$(BIN)/saddle-summary --subject $* $(OUT)/$* $@)
+
+$(OUT)/summary.csv: $(foreach id,$(ids),$(OUT)/$(id)/summary.json) $(BIN)/saddle-summary
+	@$(BIN)/saddle-summary --table $@ $(filter %.json,$^)
 
 # The sample subjects: the phantom of SPEC §10 and, where ../shared has the
 # real bone meshes, the same bones voxelised as a reference and a detail scan.
@@ -84,7 +93,8 @@ define stage
 	@mkdir -p $(@D) $(OUT)/$*/logs
 	@echo "saddle: $* $(1)"
 	@rm -f $(OUT)/$*/logs/$(1).failed
-	@$(RUN) $(2) > $(OUT)/$*/logs/$(1).log 2>&1 || { touch $(OUT)/$*/logs/$(1).failed; cat $(OUT)/$*/logs/$(1).log >&2; exit 1; }
+	@t0=$$(date +%s.%N); $(RUN) $(2) > $(OUT)/$*/logs/$(1).log 2>&1 || { touch $(OUT)/$*/logs/$(1).failed; cat $(OUT)/$*/logs/$(1).log >&2; exit 1; }; \
+	 echo "$$t0 $$(date +%s.%N)" > $(OUT)/$*/logs/$(1).time
 endef
 
 # The options of stage NAME for this subject, read when the recipe runs.

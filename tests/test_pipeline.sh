@@ -23,10 +23,11 @@ stages() { sed 's|^[^ ]*/saddle-\([a-z]*\) .*|\1|' "$tmp/launched" | sort | uniq
 "$bin/saddle-phantom" --seed 3 "$tmp/subjects/p3" > /dev/null
 pipe all > "$tmp/log1" 2>&1 || { cat "$tmp/log1"; exit 1; }
 echo "first run: $(stages)"
-ok "all 38 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 38 ]'
-ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 ingest=2 isosurface=6 laplace=6 quality=8 smooth=6 " ]'
+ok "all 39 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 39 ]'
+ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 ingest=2 isosurface=6 laplace=6 quality=8 smooth=6 summary=1 " ]'
 ok "cartilage patches and quality reports exist" '[ -s $tmp/out/p3/surfaces/detail/mc1-cartilage.ply ] && [ -s $tmp/out/p3/surfaces/reference/mc3.quality.json ]'
-ok "a log per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 38 ]'
+ok "a log and a wall time per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 39 ] && [ $(ls $tmp/out/p3/logs/*.time | wc -l) -eq 39 ]'
+ok "summary.json and summary.csv" '[ -s $tmp/out/p3/summary.json ] && [ $(wc -l < $tmp/out/summary.csv) -eq 2 ] && grep -q "^p3," $tmp/out/summary.csv'
 
 : > "$tmp/launched"
 pipe all > "$tmp/log2" 2>&1
@@ -39,13 +40,13 @@ pipe status > "$tmp/status"
 ok "status: the detail results are stale" '[ $(grep -c " stale$" $tmp/status) -eq 5 ] && ! grep -q "reference.* stale" $tmp/status'
 pipe all > "$tmp/log3" 2>&1
 echo "after touching detail.nii.gz: $(stages)"
-ok "touching the detail volume reruns only detail stages" '! grep -q "reference" $tmp/launched && [ $(wc -l < $tmp/launched) -eq 17 ]'
+ok "touching the detail volume reruns only detail stages" '! grep -q "reference" $tmp/launched && [ $(wc -l < $tmp/launched) -eq 18 ]'
 
 : > "$tmp/launched"
 echo '{"surfaces": {"crop_distance": 5}}' > "$tmp/subjects/p3/subject.json"
 pipe all > "$tmp/log4" 2>&1
 echo "after changing crop_distance: $(stages)"
-ok "a new crop distance reruns crop and the patch quality only" '[ "$(stages)" = "crop=2 quality=2 " ]'
+ok "a new crop distance reruns crop and the patch quality only" '[ "$(stages)" = "crop=2 quality=2 summary=1 " ]'
 
 rm -rf "$tmp/out/p3/surfaces"
 : > "$tmp/launched"

@@ -1,0 +1,181 @@
+#include "summary.h"
+
+#include <dirent.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "atomic.h"
+#include "csvio.h"
+#include "jsonio.h"
+
+static const char *const surface_keys[] = {"reference/tz", "reference/mc1", "reference/mc2", "reference/mc3",
+                                           "detail/tz", "detail/mc1", "detail/tz-cartilage", "detail/mc1-cartilage"};
+static const size_t bone_surfaces = 6;     /* the first six have an accuracy */
+
+/* The JSON at dir/rel, or json null when the file does not exist. */
+static sd_status load(const char *dir, const char *rel, json_t **out, sd_error *err)
+{
+    char path[4096];
+    struct stat st;
+    snprintf(path, sizeof path, "%s/%s", dir, rel);
+    if (stat(path, &st) != 0) {
+        *out = json_null();
+        return SD_OK;
+    }
+    return jsonio_read(path, out, err);
+}
+
+/* obj[key] of a report's "summary" (or the report itself when it has none). */
+static json_t *summary_of(json_t *report)
+{
+    json_t *s = json_object_get(report, "summary");
+    return json_incref(s ? s : report);
+}
+
+static double stage_seconds(const char *path)
+{
+    FILE *fp = fopen(path, "r");
+    double t0 = 0, t1 = 0;
+    int n = fp ? fscanf(fp, "%lf %lf", &t0, &t1) : 0;
+    if (fp)
+        fclose(fp);
+    return n == 2 ? t1 - t0 : -1;
+}
+
+static int cmp_str(const void *a, const void *b)
+{
+    return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+/* logs/<stage>.time hold "start end" in seconds since the epoch. */
+static json_t *stage_times(const char *dir)
+{
+    char path[4096];
+    snprintf(path, sizeof path, "%s/logs", dir);
+    json_t *times = json_object();
+    DIR *d = opendir(path);
+    if (!d)
+        return times;
+    char *names[512];
+    size_t n = 0;
+    struct dirent *e;
+    while ((e = readdir(d)) && n < 512) {
+        size_t len = strlen(e->d_name);
+        if (len > 5 && strcmp(e->d_name + len - 5, ".time") == 0)
+            names[n++] = strdup(e->d_name);
+    }
+    closedir(d);
+    qsort(names, n, sizeof *names, cmp_str);     /* deterministic order */
+    for (size_t i = 0; i < n; i++) {
+        snprintf(path, sizeof path, "%s/logs/%s", dir, names[i]);
+        double s = stage_seconds(path);
+        names[i][strlen(names[i]) - 5] = '\0';
+        if (s >= 0)
+            json_object_set_new(times, names[i], json_real(s));
+        free(names[i]);
+    }
+    return times;
+}
+
+sd_status summary_gather(const char *subject, const char *dir, json_t **out, sd_error *err)
+{
+    json_t *sum = json_object();
+    json_object_set_new(sum, "subject", json_string(subject));
+    sd_status s = SD_OK;
+
+    json_t *surfaces = json_object();
+    json_object_set_new(sum, "surfaces", surfaces);
+    for (size_t i = 0; i < sizeof surface_keys / sizeof surface_keys[0] && !s; i++) {
+        char rel[256];
+        json_t *r;
+        snprintf(rel, sizeof rel, "surfaces/%s.quality.json", surface_keys[i]);
+        if (!(s = load(dir, rel, &r, err))) {
+            json_object_set_new(surfaces, surface_keys[i], json_is_null(r) ? json_null() : summary_of(r));
+            json_decref(r);
+        }
+    }
+    /* Later stages' reports, null until they exist. */
+    static const char *const later[][2] = {{"frames", "frames.json"}, {"equilibrium", "equilibrium/equilibrium.json"}};
+    for (size_t i = 0; i < 2 && !s; i++) {
+        json_t *r;
+        if (!(s = load(dir, later[i][1], &r, err))) {
+            json_object_set_new(sum, later[i][0], json_is_null(r) ? json_null() : summary_of(r));
+            json_decref(r);
+        }
+    }
+    json_t *poses = json_object();
+    json_object_set_new(sum, "poses", poses);
+    static const char *const pose_bones[] = {"tz", "mc1"};
+    for (size_t i = 0; i < 2 && !s; i++) {
+        char rel[64];
+        json_t *r;
+        snprintf(rel, sizeof rel, "poses/%s.json", pose_bones[i]);
+        if (!(s = load(dir, rel, &r, err))) {
+            json_object_set_new(poses, pose_bones[i], json_is_null(r) ? json_null() : summary_of(r));
+            json_decref(r);
+        }
+    }
+    json_object_set_new(sum, "experiments", json_object());
+    json_object_set_new(sum, "rom", json_null());
+    json_object_set_new(sum, "stage_wall_s", stage_times(dir));
+    if (s) {
+        json_decref(sum);
+        return s;
+    }
+    *out = sum;
+    return SD_OK;
+}
+
+/* A number at a path of keys, or NaN (written as an empty cell). */
+static double at(json_t *j, const char *a, const char *b, const char *c)
+{
+    const char *keys[3] = {a, b, c};
+    for (int i = 0; i < 3 && keys[i] && j; i++)
+        j = json_object_get(j, keys[i]);
+    return json_is_number(j) ? json_number_value(j) : NAN;
+}
+
+static void put(FILE *fp, double x)
+{
+    fputc(',', fp);
+    if (!isnan(x))
+        csv_put_number(fp, x);
+}
+
+sd_status summary_table_write(const char *path, json_t *const *summaries, size_t n, sd_error *err)
+{
+    atomic_file af;
+    sd_status s = atomic_file_open(&af, path, "w", err);
+    if (s)
+        return s;
+    fprintf(af.fp, "subject,rom_flexion_extension_deg,rom_adduction_abduction_deg,equilibrium_offset_mm,"
+                   "equilibrium_offset_deg,pose_sd_deg_tz,pose_sd_mm_tz,pose_sd_deg_mc1,pose_sd_mm_mc1");
+    for (size_t k = 0; k < bone_surfaces; k++)
+        fprintf(af.fp, ",accuracy_mean_mm_%s", surface_keys[k]);
+    fprintf(af.fp, ",wall_s_total\n");
+    for (size_t i = 0; i < n; i++) {
+        json_t *j = summaries[i];
+        const char *id = json_string_value(json_object_get(j, "subject"));
+        fprintf(af.fp, "%s", id ? id : "");
+        put(af.fp, at(j, "rom", "flexion_extension_deg", NULL));
+        put(af.fp, at(j, "rom", "adduction_abduction_deg", NULL));
+        put(af.fp, at(j, "equilibrium", "offset_mm", NULL));
+        put(af.fp, at(j, "equilibrium", "offset_deg", NULL));
+        put(af.fp, at(j, "poses", "tz", "sd_deg"));
+        put(af.fp, at(j, "poses", "tz", "sd_mm"));
+        put(af.fp, at(j, "poses", "mc1", "sd_deg"));
+        put(af.fp, at(j, "poses", "mc1", "sd_mm"));
+        for (size_t k = 0; k < bone_surfaces; k++)
+            put(af.fp, at(j, "surfaces", surface_keys[k], "accuracy_mean"));
+        double total = 0;
+        const char *key;
+        json_t *v;
+        json_object_foreach(json_object_get(j, "stage_wall_s"), key, v) total += json_number_value(v);
+        put(af.fp, total);
+        fputc('\n', af.fp);
+    }
+    return atomic_file_close(&af, 1, err);
+}
