@@ -29,6 +29,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 from skimage import measure
 
+from surface_tools import read_ply
+
 BIN = os.environ.get("SADDLE_BIN", "build/bin")
 SRC = os.environ.get("SADDLE_SOURCE", ".")
 SHARED = os.environ.get("SADDLE_SHARED", "../shared")
@@ -56,40 +58,6 @@ def run(verb, *args):
 
 
 # ---- PLY (what mesh_write writes: binary little endian, double xyz, uchar/int faces) ----
-
-_T = {"char": "i1", "uchar": "u1", "short": "<i2", "ushort": "<u2", "int": "<i4", "uint": "<u4",
-      "float": "<f4", "double": "<f8", "int8": "i1", "uint8": "u1", "int16": "<i2", "uint16": "<u2",
-      "int32": "<i4", "uint32": "<u4", "float32": "<f4", "float64": "<f8"}
-
-
-def read_ply(path):
-    data = open(path, "rb").read()
-    end = data.index(b"end_header\n") + len(b"end_header\n")
-    lines = [ln.split() for ln in data[:end].decode().split("\n") if ln.strip()]
-    assert ["format", "binary_little_endian", "1.0"] in lines
-    els = []
-    for w in lines:
-        if w[0] == "element":
-            els.append((w[1], int(w[2]), []))
-        elif w[0] == "property":
-            els[-1][2].append(w[1:])
-    off, v, f = end, None, None
-    for name, n, props in els:
-        if name == "vertex":
-            dt = np.dtype([(p[1], _T[p[0]]) for p in props])
-            a = np.frombuffer(data, dt, n, off)
-            off += dt.itemsize * n
-            v = np.stack([a["x"], a["y"], a["z"]], 1).astype(float)
-        elif name == "face":
-            p = props[0]
-            assert p[0] == "list"
-            dt = np.dtype([("n", _T[p[1]]), ("i", _T[p[2]], (3,))])
-            a = np.frombuffer(data, dt, n, off)
-            off += dt.itemsize * n
-            assert np.all(a["n"] == 3)
-            f = a["i"].astype(np.int64)
-    return v, f
-
 
 # ---- mesh properties, independent of the C code ----
 

@@ -16,6 +16,8 @@ import nibabel
 import numpy as np
 from scipy import ndimage
 
+from surface_tools import icosphere, write_ply
+
 BIN = os.environ.get("SADDLE_BIN", "build/bin")
 TMP = os.path.join(os.environ.get("SADDLE_TMP", "/tmp"), "test_voxelize")
 SHARED = os.environ.get("SADDLE_SHARED", "../shared")
@@ -31,43 +33,6 @@ def check(cond, what):
         failures.append(what)
 
 
-def icosphere(level, r):
-    p = (1 + 5 ** 0.5) / 2
-    v = [(-1, p, 0), (1, p, 0), (-1, -p, 0), (1, -p, 0), (0, -1, p), (0, 1, p),
-         (0, -1, -p), (0, 1, -p), (p, 0, -1), (p, 0, 1), (-p, 0, -1), (-p, 0, 1)]
-    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
-         (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
-         (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-    v = [np.array(x, float) / np.linalg.norm(x) for x in v]
-    for _ in range(level):
-        mid = {}
-        nf = []
-
-        def m(a, b):
-            key = (min(a, b), max(a, b))
-            if key not in mid:
-                x = v[a] + v[b]
-                v.append(x / np.linalg.norm(x))
-                mid[key] = len(v) - 1
-            return mid[key]
-
-        for a, b, c in f:
-            ab, bc, ca = m(a, b), m(b, c), m(c, a)
-            nf += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
-        f = nf
-    return np.array(v) * r, np.array(f, dtype=np.int32)
-
-
-def write_ply(path, v, f):
-    with open(path, "wb") as fp:
-        fp.write(b"ply\nformat binary_little_endian 1.0\n"
-                 b"element vertex %d\nproperty double x\nproperty double y\nproperty double z\n"
-                 b"element face %d\nproperty list uchar int vertex_indices\nend_header\n" % (len(v), len(f)))
-        fp.write(np.ascontiguousarray(v, dtype="<f8").tobytes())
-        rec = np.zeros(len(f), dtype=[("n", "u1"), ("i", "<i4", 3)])
-        rec["n"] = 3
-        rec["i"] = f
-        fp.write(rec.tobytes())
 
 
 def write_json(path, obj):
