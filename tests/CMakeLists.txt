@@ -33,3 +33,6 @@ foreach(src ${sh_tests})
   add_test(NAME ${name} COMMAND bash ${src})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "${test_env}" SKIP_RETURN_CODE 77 TIMEOUT 600)
 endforeach()
+
+# Peer programs (C++) and their tests.
+add_subdirectory(peers)

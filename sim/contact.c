@@ -1,0 +1,561 @@
+#include "contact.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "contact_bvh.h"
+#include "contact_law.h"
+#include "tables.h"
+
+struct contact_surface {
+    size_t nf;              /* faces of the mesh */
+    size_t ne;              /* elements: faces of nonzero area */
+    double *elem;           /* 7 per element: centroid, unit normal, area (body frame) */
+    uint32_t *elem_face;    /* mesh face of each element */
+    double *fn;             /* 3 per mesh face: unit normal (zero for a degenerate face) */
+    double lo[3], hi[3];    /* box of the element centroids */
+    contact_bvh bvh;
+};
+
+sd_status contact_params_load(const json_t *constants, const char *where, contact_params *p, sd_error *err)
+{
+    double E, nu;
+    sd_status s;
+    memset(p, 0, sizeof *p);
+    if ((s = constants_value(constants, "contact", "layer_thickness", "mm", &p->h, where, err)) ||
+        (s = constants_value(constants, "contact", "youngs_modulus", "MPa", &E, where, err)) ||
+        (s = constants_value(constants, "contact", "poisson_ratio", "1", &nu, where, err)) ||
+        (s = constants_value(constants, "contact", "contact_point_lambda", "1", &p->lambda, where, err)) ||
+        (s = constants_value(constants, "contact", "tangent_continuation", "1", &p->tangent_fraction, where, err)) ||
+        (s = constants_value(constants, "contact", "damping", "N s/mm^3", &p->damping, where, err)) ||
+        (s = constants_value(constants, "contact", "friction_coefficient", "1", &p->mu, where, err)) ||
+        (s = constants_value(constants, "contact", "friction_regularisation_velocity", "mm/s", &p->vbar, where, err)))
+        return s;
+    if (!(p->h > 0) || !(E > 0) || !(nu > -1 && nu < 0.5))
+        return sd_fail(err, SD_EDATA, "%s: contact: need h > 0, E > 0 and -1 < nu < 0.5", where);
+    p->c = contact_layer_stiffness(E, nu, p->h);
+    p->search_distance = 4 * p->h;
+    const json_t *sec = json_object_get(constants, "contact");
+    if (json_object_get(sec, "search_distance") &&
+        (s = constants_value(constants, "contact", "search_distance", "mm", &p->search_distance, where, err)))
+        return s;
+    p->nonlinear = 1;
+    p->mode = CONTACT_TWO_PASS;
+    sd_error e;
+    if (contact_params_check(p, &e))
+        return sd_fail(err, SD_EDATA, "%s: contact: %s", where, e.msg);
+    return SD_OK;
+}
+
+sd_status contact_params_check(const contact_params *p, sd_error *err)
+{
+    if (!(p->h > 0 && isfinite(p->h)))
+        return sd_fail(err, SD_EUSAGE, "layer thickness h must be positive");
+    if (!(p->c > 0 && isfinite(p->c)))
+        return sd_fail(err, SD_EUSAGE, "layer stiffness c must be positive");
+    if (!(p->lambda >= 0 && p->lambda <= 1))
+        return sd_fail(err, SD_EUSAGE, "contact point lambda must be in [0, 1]");
+    if (!(p->tangent_fraction > 0 && p->tangent_fraction < 1))
+        return sd_fail(err, SD_EUSAGE, "tangent fraction must be in (0, 1)");
+    if (!(p->damping >= 0 && isfinite(p->damping)))
+        return sd_fail(err, SD_EUSAGE, "damping must be >= 0");
+    if (!(p->mu >= 0 && isfinite(p->mu)))
+        return sd_fail(err, SD_EUSAGE, "friction coefficient must be >= 0");
+    if (!(p->vbar > 0 && isfinite(p->vbar)))
+        return sd_fail(err, SD_EUSAGE, "friction regularisation velocity must be positive");
+    if (!(p->search_distance > 0 && isfinite(p->search_distance)))
+        return sd_fail(err, SD_EUSAGE, "search distance must be positive");
+    if (p->mode != CONTACT_TWO_PASS && p->mode != CONTACT_MC1_MASTER && p->mode != CONTACT_TZ_MASTER)
+        return sd_fail(err, SD_EUSAGE, "unknown contact mode");
+    return SD_OK;
+}
+
+void contact_surface_free(contact_surface *s)
+{
+    if (!s)
+        return;
+    free(s->elem);
+    free(s->elem_face);
+    free(s->fn);
+    contact_bvh_free(&s->bvh);
+    free(s);
+}
+
+size_t contact_surface_faces(const contact_surface *s)
+{
+    return s->nf;
+}
+
+sd_status contact_surface_new(const mesh *m, const char *name, contact_surface **out, sd_error *err)
+{
+    *out = NULL;
+    if (m->nf == 0)
+        return sd_fail(err, SD_EDATA, "%s: the mesh has no faces", name);
+    for (size_t i = 0; i < 3 * m->nv; i++)
+        if (!isfinite(m->v[i]))
+            return sd_fail(err, SD_EDATA, "%s: vertex %zu has a non-finite coordinate", name, i / 3);
+    for (size_t i = 0; i < 3 * m->nf; i++)
+        if (m->f[i] >= m->nv)
+            return sd_fail(err, SD_EDATA, "%s: face %zu refers to vertex %u of %zu", name, i / 3, m->f[i], m->nv);
+    contact_surface *s = calloc(1, sizeof *s);
+    if (!s)
+        return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
+    s->nf = m->nf;
+    s->elem = malloc(7 * m->nf * sizeof *s->elem);
+    s->elem_face = malloc(m->nf * sizeof *s->elem_face);
+    s->fn = calloc(3 * m->nf, sizeof *s->fn);
+    if (!s->elem || !s->elem_face || !s->fn) {
+        contact_surface_free(s);
+        return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
+    }
+    for (int k = 0; k < 3; k++) {
+        s->lo[k] = INFINITY;
+        s->hi[k] = -INFINITY;
+    }
+    sd_status st = contact_bvh_build(m, name, &s->bvh, err);
+    if (st) {
+        contact_surface_free(s);
+        return st;
+    }
+    /* Elements in the order of the tree's leaves (the faces of nonzero
+     * area, spatially sorted): consecutive rays are coherent, so the other
+     * surface's tree and the cache stay warm in the processor's caches. */
+    for (size_t j = 0; j < s->bvh.ntris; j++) {
+        uint32_t f = s->bvh.face[j];
+        const double *a = m->v + 3 * (size_t)m->f[3 * (size_t)f], *b = m->v + 3 * (size_t)m->f[3 * (size_t)f + 1],
+                     *c = m->v + 3 * (size_t)m->f[3 * (size_t)f + 2];
+        vec3 e1 = vec3_make(b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+        vec3 e2 = vec3_make(c[0] - a[0], c[1] - a[1], c[2] - a[2]);
+        vec3 cr = vec3_cross(e1, e2);           /* eq. 3.3 */
+        double len = vec3_norm(cr);
+        if (!(len > 0))
+            continue;
+        double *e = s->elem + 7 * s->ne;
+        for (int k = 0; k < 3; k++)
+            e[k] = (a[k] + b[k] + c[k]) / 3;
+        e[3] = cr.x / len;
+        e[4] = cr.y / len;
+        e[5] = cr.z / len;
+        e[6] = 0.5 * len;
+        memcpy(s->fn + 3 * (size_t)f, e + 3, 3 * sizeof(double));
+        for (int k = 0; k < 3; k++) {
+            if (e[k] < s->lo[k])
+                s->lo[k] = e[k];
+            if (e[k] > s->hi[k])
+                s->hi[k] = e[k];
+        }
+        s->elem_face[s->ne++] = f;
+    }
+    if (s->ne == 0) {
+        contact_surface_free(s);
+        return sd_fail(err, SD_EDATA, "%s: every face has zero area", name);
+    }
+    *out = s;
+    return SD_OK;
+}
+
+/* The kinematics of one pass, all in the slave frame. */
+typedef struct {
+    mat3 R;                 /* slave <- master: x_S = R x_M + t */
+    double t[3];
+    vec3 a, w, b;           /* master velocity relative to the slave at x: a + w x (x - b) */
+    vec3 ref;               /* moment reference: the MC1 frame origin */
+    double sign;            /* force on MC1 = sign * force on the master */
+} pass_kin;
+
+typedef struct {
+    size_t active, tangent;
+    double area, max_pen, pen_area, fn;
+    vec3 F, M, cop_num;     /* on MC1, slave frame; cop_num = sum F_n C_k */
+} pass_sums;
+
+/* Can any master ray reach the slave? Box of the master's centroids,
+ * grown by the search distance, moved into the slave frame. */
+static int pass_may_touch(const contact_surface *Ms, const contact_surface *S, const pass_kin *k, double s)
+{
+    if (S->bvh.ntris == 0)
+        return 0;
+    double c[3], h[3];
+    for (int i = 0; i < 3; i++) {
+        c[i] = 0.5 * (Ms->lo[i] + Ms->hi[i]);
+        h[i] = 0.5 * (Ms->hi[i] - Ms->lo[i]) + s;
+    }
+    for (int i = 0; i < 3; i++) {
+        double ci = k->R.m[i][0] * c[0] + k->R.m[i][1] * c[1] + k->R.m[i][2] * c[2] + k->t[i];
+        double hi = fabs(k->R.m[i][0]) * h[0] + fabs(k->R.m[i][1]) * h[1] + fabs(k->R.m[i][2]) * h[2];
+        if (ci + hi < S->bvh.lo[i] || ci - hi > S->bvh.hi[i])
+            return 0;
+    }
+    return 1;
+}
+
+/* The cache of one pass. A certificate belongs to an epoch, a pose at
+ * which the cache started counting motion; two epochs are alive at a time,
+ * so that when a new one starts the certificates of the previous one stay
+ * valid until their own slack runs out (renewed gradually, not all at once). */
+enum { CERT_MAX = 10 };
+typedef struct {
+    double slack;           /* valid while the motion bound from its epoch stays below it */
+    uint32_t epoch;         /* id of that epoch (0: none) */
+    int32_t n;              /* slave triangles (leaf order) that may come within the radius of the
+                             * ray segment; -1: more than CERT_MAX, search the tree */
+    uint32_t x[CERT_MAX];
+} face_cert;
+
+typedef struct {
+    uint32_t id;            /* 0: not alive */
+    mat3 R0;
+    double t0[3];
+} epoch;
+
+typedef struct {
+    epoch ep[2];
+    int cur;                /* the newer epoch */
+    uint32_t next_id;
+    double search;
+    size_t ne;
+    face_cert *cert;
+} pass_cache;
+
+struct contact_cache {
+    double radius;
+    pass_cache pass[2];
+    size_t warm, cold;
+};
+
+/* Largest displacement, between the epoch pose and k, of any point of any
+ * master ray segment (in the slave frame): ||R - R0|| rho + |(R - R0) c + t - t0|
+ * over the ball (c, rho) that holds the master's centroids grown by s. */
+static double motion_bound(const contact_surface *Ms, const epoch *ep, const pass_kin *k, double s)
+{
+    double c[3], rho2 = 0, fro = 0, w[3];
+    for (int i = 0; i < 3; i++) {
+        c[i] = 0.5 * (Ms->lo[i] + Ms->hi[i]);
+        rho2 += 0.25 * (Ms->hi[i] - Ms->lo[i]) * (Ms->hi[i] - Ms->lo[i]);
+    }
+    for (int i = 0; i < 3; i++) {
+        w[i] = k->t[i] - ep->t0[i];
+        for (int j = 0; j < 3; j++) {
+            double e = k->R.m[i][j] - ep->R0.m[i][j];
+            fro += e * e;
+            w[i] += e * c[j];
+        }
+    }
+    return sqrt(fro) * (sqrt(rho2) + s) + sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+}
+
+static void run_pass(const contact_surface *Ms, const contact_surface *S, const contact_params *p, const pass_kin *k,
+                     pass_sums *o, contact_element *el, contact_cache *cache, int which)
+{
+    memset(o, 0, sizeof *o);
+    if (el) {
+        for (size_t f = 0; f < Ms->nf; f++) {
+            memset(&el[f], 0, sizeof el[f]);
+            el[f].slave_face = -1;
+        }
+    }
+    const double s = p->search_distance;
+    pass_cache *pc = NULL;
+    double D[2] = {INFINITY, INFINITY}, r = 0;
+    if (cache && !el && cache->pass[which].ne == Ms->ne) {
+        pc = &cache->pass[which];
+        r = cache->radius;
+        if (pc->search != s)
+            pc->ep[0].id = pc->ep[1].id = 0;    /* other rays: nothing holds */
+        for (int e = 0; e < 2; e++)
+            if (pc->ep[e].id)
+                D[e] = motion_bound(Ms, &pc->ep[e], k, s);
+        if (!pc->ep[pc->cur].id || !(D[pc->cur] < 0.5 * r)) {
+            /* a new epoch at this pose in place of the older one */
+            int e = pc->ep[pc->cur].id ? !pc->cur : pc->cur;
+            pc->ep[e].id = ++pc->next_id ? pc->next_id : ++pc->next_id;
+            pc->ep[e].R0 = k->R;
+            memcpy(pc->ep[e].t0, k->t, sizeof pc->ep[e].t0);
+            pc->cur = e;
+            pc->search = s;
+            D[e] = 0;
+        }
+    }
+    if (!el && !pass_may_touch(Ms, S, k, s))
+        return;
+    const double (*R)[3] = k->R.m;
+    const double lam = p->lambda, xt = p->tangent_fraction;
+    const int moving = p->damping > 0 || p->mu > 0;
+    /* In chunks: first find the active elements (the ray queries), then
+     * their forces; two short loops keep more independent work in flight. */
+    enum { CHUNK = 128 };
+    struct {
+        size_t i;
+        double u, C[3], n[3];
+    } act[CHUNK];
+    double F[3] = {0, 0, 0}, M[3] = {0, 0, 0}, cop[3] = {0, 0, 0}, fn_sum = 0, area = 0, pen_area = 0, max_pen = 0;
+    size_t active = 0, tangent = 0;
+    for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
+        size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
+        for (size_t i = i0; i < i1; i++) {
+            const double *e = Ms->elem + 7 * i;
+            face_cert *fc = pc ? &pc->cert[i] : NULL;
+            int warm = 0;
+            if (fc) {
+                int e = fc->epoch == pc->ep[1].id;
+                warm = fc->epoch && fc->epoch == pc->ep[e].id && D[e] < fc->slack;
+            }
+            if (warm && fc->n == 0) {
+                cache->warm++;
+                continue;   /* no slave triangle comes near this ray */
+            }
+            double C[3], n[3], d[3];
+            for (int q = 0; q < 3; q++) {
+                C[q] = R[q][0] * e[0] + R[q][1] * e[1] + R[q][2] * e[2] + k->t[q];
+                n[q] = R[q][0] * e[3] + R[q][1] * e[4] + R[q][2] * e[5];
+                d[q] = -n[q];
+            }
+            double t = s;
+            long f = -1;
+            if (warm && fc->n > 0) {
+                cache->warm++;
+                contact_tri_list(&S->bvh, fc->x, fc->n, C, d, &t, &f);
+            } else if (warm) {
+                cache->warm++;
+                f = contact_bvh_ray(&S->bvh, C, d, s, &t);
+            } else if (fc) {
+                cache->cold++;
+                uint32_t x[CERT_MAX];
+                int nx = contact_bvh_near(&S->bvh, C, d, s, r, x, CERT_MAX);
+                fc->epoch = pc->ep[pc->cur].id;
+                fc->slack = r - D[pc->cur];
+                fc->n = nx;
+                if (nx >= 0) {
+                    memcpy(fc->x, x, (size_t)nx * sizeof *x);
+                    contact_tri_list(&S->bvh, x, nx, C, d, &t, &f);
+                } else {
+                    f = contact_bvh_ray(&S->bvh, C, d, s, &t);
+                }
+            } else {
+                f = contact_bvh_ray(&S->bvh, C, d, s, &t);
+            }
+            if (el) {
+                contact_element *E = &el[Ms->elem_face[i]];
+                memcpy(E->origin, C, sizeof C);
+                memcpy(E->dir, d, sizeof d);
+                E->slave_face = f;
+                E->t = f >= 0 ? t : 0;
+            }
+            if (f < 0)
+                continue;
+            const double *nf = S->fn + 3 * (size_t)f;
+            if (!(n[0] * nf[0] + n[1] * nf[1] + n[2] * nf[2] < 0))
+                continue;   /* not facing: C_e is outside the slave */
+            act[na].i = i;
+            act[na].u = t;
+            memcpy(act[na].C, C, sizeof C);
+            memcpy(act[na].n, n, sizeof n);
+            na++;
+        }
+        /* the spring forces first: a short loop of independent work */
+        double Fs[CHUNK];
+        int tn[CHUNK];
+        for (size_t j = 0; j < na; j++)
+            Fs[j] = contact_spring_force(p->nonlinear, p->c, p->h, xt, Ms->elem[7 * act[j].i + 6], act[j].u, &tn[j]);
+        for (size_t j = 0; j < na; j++) {
+            const double u = act[j].u, A = Ms->elem[7 * act[j].i + 6], *C = act[j].C, *n = act[j].n;
+            int tan = tn[j];
+            double Fn = Fs[j];
+            double Ck[3] = {C[0] - lam * u * n[0], C[1] - lam * u * n[1], C[2] - lam * u * n[2]};   /* eq. 3.45 */
+            double fm[3] = {0, 0, 0};   /* friction on the master */
+            if (moving) {
+                double x[3] = {Ck[0] - k->b.x, Ck[1] - k->b.y, Ck[2] - k->b.z};
+                double v[3] = {k->a.x + k->w.y * x[2] - k->w.z * x[1], k->a.y + k->w.z * x[0] - k->w.x * x[2],
+                               k->a.z + k->w.x * x[1] - k->w.y * x[0]};
+                double vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
+                Fn += p->damping * A * vn;         /* eq. 2.37: du/dt = v . n_e (v: master rel. slave) */
+                Fn = Fn > 0 ? Fn : 0;              /* eq. 2.38 */
+                double vt[3] = {v[0] - vn * n[0], v[1] - vn * n[1], v[2] - vn * n[2]};
+                double sp = sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]);
+                if (p->mu > 0 && sp > 0) {
+                    double g = -contact_friction_force(p->mu, Fn, sp, p->vbar) / sp;   /* eq. 2.39 */
+                    for (int q = 0; q < 3; q++)
+                        fm[q] = g * vt[q];
+                }
+            }
+            double sg = k->sign, fx = sg * (fm[0] - Fn * n[0]), fy = sg * (fm[1] - Fn * n[1]),
+                   fz = sg * (fm[2] - Fn * n[2]);
+            double rx = Ck[0] - k->ref.x, ry = Ck[1] - k->ref.y, rz = Ck[2] - k->ref.z;
+            F[0] += fx;                                                      /* eq. 2.42 */
+            F[1] += fy;
+            F[2] += fz;
+            M[0] += ry * fz - rz * fy;                                       /* eq. 2.41, 2.43 */
+            M[1] += rz * fx - rx * fz;
+            M[2] += rx * fy - ry * fx;
+            cop[0] += Fn * Ck[0];
+            cop[1] += Fn * Ck[1];
+            cop[2] += Fn * Ck[2];
+            fn_sum += Fn;
+            tangent += (size_t)tan;
+            area += A;
+            pen_area += A * u;
+            max_pen = u > max_pen ? u : max_pen;
+            if (el) {
+                contact_element *E = &el[Ms->elem_face[act[j].i]];
+                E->active = 1;
+                E->tangent = tan;
+                E->u = u;
+                E->fn = Fn;
+                memcpy(E->point, Ck, sizeof Ck);
+            }
+        }
+        active += na;
+    }
+    o->F = vec3_make(F[0], F[1], F[2]);
+    o->M = vec3_make(M[0], M[1], M[2]);
+    o->cop_num = vec3_make(cop[0], cop[1], cop[2]);
+    o->fn = fn_sum;
+    o->active = active;
+    o->tangent = tangent;
+    o->area = area;
+    o->pen_area = pen_area;
+    o->max_pen = max_pen;
+}
+
+sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *tz, double radius, contact_cache **out,
+                            sd_error *err)
+{
+    *out = NULL;
+    if (!(radius > 0 && isfinite(radius)))
+        return sd_fail(err, SD_EUSAGE, "contact cache radius must be positive");
+    contact_cache *c = calloc(1, sizeof *c);
+    if (!c)
+        return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
+    c->radius = radius;
+    const contact_surface *masters[2] = {mc1, tz};
+    for (int i = 0; i < 2; i++) {
+        c->pass[i].ne = masters[i]->ne;
+        c->pass[i].cert = calloc(masters[i]->ne, sizeof *c->pass[i].cert);
+        if (!c->pass[i].cert) {
+            contact_cache_free(c);
+            return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
+        }
+    }
+    *out = c;
+    return SD_OK;
+}
+
+void contact_cache_free(contact_cache *c)
+{
+    if (!c)
+        return;
+    free(c->pass[0].cert);
+    free(c->pass[1].cert);
+    free(c);
+}
+
+void contact_cache_stats(const contact_cache *c, size_t *warm, size_t *cold)
+{
+    *warm = c->warm;
+    *cold = c->cold;
+}
+
+static void kinematics(const contact_motion *m, int mc1_master, pass_kin *k)
+{
+    mat3 R = xform_rot(m->pose);
+    vec3 t = xform_trans(m->pose);
+    if (mc1_master) {       /* slave TZ: the ground frame */
+        k->R = R;
+        k->t[0] = t.x;
+        k->t[1] = t.y;
+        k->t[2] = t.z;
+        k->a = m->v;
+        k->w = mat3_apply(R, m->w);
+        k->b = t;
+        k->ref = t;
+        k->sign = 1;
+    } else {                /* slave MC1: TZ seen from MC1 moves with -R^T v - w x x */
+        mat3 Rt = mat3_transpose(R);
+        vec3 ti = vec3_scale(mat3_apply(Rt, t), -1);
+        k->R = Rt;
+        k->t[0] = ti.x;
+        k->t[1] = ti.y;
+        k->t[2] = ti.z;
+        k->a = vec3_scale(mat3_apply(Rt, m->v), -1);
+        k->w = vec3_scale(m->w, -1);
+        k->b = vec3_make(0, 0, 0);
+        k->ref = vec3_make(0, 0, 0);
+        k->sign = -1;
+    }
+}
+
+/* Pass sums in the slave frame -> TZ frame (in place). */
+static void sums_to_tz(pass_sums *o, int slave_is_tz, const contact_motion *m)
+{
+    if (slave_is_tz)
+        return;
+    mat3 R = xform_rot(m->pose);
+    vec3 t = xform_trans(m->pose);
+    o->F = mat3_apply(R, o->F);
+    o->M = mat3_apply(R, o->M);
+    o->cop_num = vec3_axpy(o->fn, t, mat3_apply(R, o->cop_num));
+}
+
+static void finish(const pass_sums *a, const pass_sums *b, const contact_motion *m, contact_result *r)
+{
+    /* a alone, or the two-pass mean of a and b */
+    memset(r, 0, sizeof *r);
+    double w = b ? 0.5 : 1;
+    r->active = a->active + (b ? b->active : 0);
+    r->tangent = a->tangent + (b ? b->tangent : 0);
+    double area = a->area + (b ? b->area : 0), pen = a->pen_area + (b ? b->pen_area : 0);
+    double fn = a->fn + (b ? b->fn : 0);
+    r->area = w * area;
+    r->normal_force = w * fn;
+    r->max_pen = b && b->max_pen > a->max_pen ? b->max_pen : a->max_pen;
+    r->mean_pen = area > 0 ? pen / area : 0;
+    r->force = vec3_scale(b ? vec3_add(a->F, b->F) : a->F, w);
+    r->moment = vec3_scale(b ? vec3_add(a->M, b->M) : a->M, w);
+    vec3 cn = b ? vec3_add(a->cop_num, b->cop_num) : a->cop_num;
+    r->cop = fn > 0 ? vec3_scale(cn, 1 / fn) : vec3_make(0, 0, 0);
+    mat3 Rt = mat3_transpose(xform_rot(m->pose));
+    r->force_mc1 = mat3_apply(Rt, r->force);
+    r->moment_mc1 = mat3_apply(Rt, r->moment);
+}
+
+void contact_eval(const contact_surface *mc1, const contact_surface *tz, const contact_params *p,
+                  const contact_motion *m, contact_cache *cache, contact_result *total, contact_result pass[2])
+{
+    pass_sums s[2];
+    memset(s, 0, sizeof s);
+    int run[2] = {p->mode != CONTACT_TZ_MASTER, p->mode != CONTACT_MC1_MASTER};
+    pass_kin k;
+    if (run[0]) {
+        kinematics(m, 1, &k);
+        run_pass(mc1, tz, p, &k, &s[0], NULL, cache, 0);
+        sums_to_tz(&s[0], 1, m);
+    }
+    if (run[1]) {
+        kinematics(m, 0, &k);
+        run_pass(tz, mc1, p, &k, &s[1], NULL, cache, 1);
+        sums_to_tz(&s[1], 0, m);
+    }
+    if (run[0] && run[1])
+        finish(&s[0], &s[1], m, total);
+    else
+        finish(run[0] ? &s[0] : &s[1], NULL, m, total);
+    if (pass) {
+        for (int i = 0; i < 2; i++) {
+            if (run[i])
+                finish(&s[i], NULL, m, &pass[i]);
+            else
+                memset(&pass[i], 0, sizeof pass[i]);
+        }
+    }
+}
+
+void contact_elements(const contact_surface *mc1, const contact_surface *tz, const contact_params *p,
+                      const contact_motion *m, int mc1_master, contact_element *el)
+{
+    pass_kin k;
+    pass_sums s;
+    kinematics(m, mc1_master, &k);
+    run_pass(mc1_master ? mc1 : tz, mc1_master ? tz : mc1, p, &k, &s, el, NULL, 0);
+}

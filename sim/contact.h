@@ -1,0 +1,122 @@
+/* Cartilage contact: the modified polygonal contact model (PCM) of the
+ * thesis (§2.3.2, §3.2.2; SPEC §6.1) between the cartilage surfaces of MC1
+ * (moving) and TZ (fixed; its frame is the ground frame).
+ *
+ * A pass takes one surface as master and the other as slave. Each master
+ * triangle e (centroid C_e, unit outward normal n_e, area A_k) casts a ray
+ * from C_e along -n_e, transformed into the slave's body frame, where the
+ * slave's tree was built once. The nearest slave triangle f met within the
+ * search distance makes e active when n_e . n_f < 0 (and so C_e lies on the
+ * inner side of f); u = |C_e - I| is the penetration, the contact point is
+ * C_k = C_e - lambda u n_e (eq. 3.45, 2.32), the normal force
+ * F_n = max(0, F_c(u) + d A_k du/dt) (eq. 2.36-2.38, 3.48-3.50) acts on the
+ * master against n_e, friction (eq. 2.39) against the master's tangential
+ * velocity relative to the slave at C_k. Force and moment on MC1 are the
+ * sums over elements (eq. 2.40-2.43), moments about the MC1 frame origin.
+ * Two-pass mode (default) averages the MC1-master and TZ-master passes.
+ *
+ * Units: mm, N, s, rad. No global state; evaluation allocates nothing and
+ * cannot fail, so it is safe to call from an integrator's right-hand side. */
+#ifndef SADDLE_CONTACT_H
+#define SADDLE_CONTACT_H
+
+#include <stddef.h>
+#include <jansson.h>
+
+#include "error.h"
+#include "geom.h"
+#include "mesh.h"
+
+typedef enum { CONTACT_TWO_PASS = 0, CONTACT_MC1_MASTER = 1, CONTACT_TZ_MASTER = 2 } contact_mode;
+
+typedef struct {
+    int nonlinear;          /* 1: eq. 3.50 (default), 0: eq. 3.48 */
+    contact_mode mode;      /* [two-pass] */
+    double h;               /* layer thickness, mm */
+    double c;               /* combined layer stiffness, N/mm^3 (eq. 3.46 from E, nu, h) */
+    double lambda;          /* contact point position, eq. 3.45 */
+    double tangent_fraction;/* of 2h, where the nonlinear law goes on its tangent */
+    double damping;         /* d, N s/mm^3 (eq. 2.37) */
+    double mu;              /* friction coefficient, 0 = off (eq. 2.39) */
+    double vbar;            /* friction regularisation velocity, mm/s */
+    double search_distance; /* longest ray, mm */
+} contact_params;
+
+/* From the "contact" section of data/constants.json (units checked):
+ * layer_thickness, youngs_modulus, poisson_ratio (c by eq. 3.46),
+ * contact_point_lambda, tangent_continuation, damping,
+ * friction_coefficient, friction_regularisation_velocity, and the
+ * optional search_distance (mm; absent: 4h, twice the combined thickness
+ * of the two layers). Nonlinear law, two-pass mode. */
+sd_status contact_params_load(const json_t *constants, const char *where, contact_params *p, sd_error *err);
+/* SD_EUSAGE naming the first parameter out of range. */
+sd_status contact_params_check(const contact_params *p, sd_error *err);
+
+/* One surface in its body frame: per face the centroid, unit normal
+ * (eq. 3.3) and area, and the ray tree. Faces of zero area are never
+ * master elements nor hit. m is not kept. SD_EDATA for a mesh without
+ * faces or with non-finite coordinates (name starts the message). */
+typedef struct contact_surface contact_surface;
+sd_status contact_surface_new(const mesh *m, const char *name, contact_surface **out, sd_error *err);
+void contact_surface_free(contact_surface *s);
+size_t contact_surface_faces(const contact_surface *s);     /* faces of the mesh */
+
+typedef struct {
+    xform pose;             /* MC1 surface frame -> TZ surface frame: the pose of MC1 in TZ */
+    vec3 v;                 /* velocity of the MC1 frame origin relative to TZ, TZ frame, mm/s */
+    vec3 w;                 /* angular velocity of MC1 relative to TZ, MC1 frame, rad/s */
+} contact_motion;
+
+typedef struct {
+    size_t active;          /* active elements (u > 0) */
+    size_t tangent;         /* of those, beyond tangent_fraction 2h (on the tangent line) */
+    double area;            /* contact area: sum of A_k over active elements, mm^2 */
+    double max_pen;         /* largest u, mm */
+    double mean_pen;        /* area-weighted mean u, mm */
+    double normal_force;    /* sum of F_n, N */
+    vec3 force, moment;     /* on MC1, TZ frame; moment about the MC1 frame origin (N, N mm) */
+    vec3 force_mc1, moment_mc1; /* the same vectors in the MC1 frame */
+    vec3 cop;               /* centre of pressure, TZ frame: sum F_n C_k / sum F_n (0 without force) */
+} contact_result;
+
+/* Temporal coherence (optional, for integrators that evaluate again and
+ * again at nearby states): for each master element the cache remembers the
+ * few slave triangles that may come within `radius` of its ray segment (a
+ * conservative bound, contact_bvh_near), valid while a bound on how far
+ * any ray segment has moved since stays below the radius. A valid entry
+ * replaces the tree search by exact tests of those triangles: the same
+ * answer, bit for bit. Entries are renewed as they expire. The cache
+ * belongs to one pair of surfaces; results never depend on it. A radius
+ * of 0.05 mm suits the integrator's steps (a few micrometres each). */
+typedef struct contact_cache contact_cache;
+sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *tz, double radius, contact_cache **out,
+                            sd_error *err);
+void contact_cache_free(contact_cache *c);
+/* Elements answered from the cache and elements that needed the tree. */
+void contact_cache_stats(const contact_cache *c, size_t *warm, size_t *cold);
+
+/* Evaluate at one state (cache may be NULL). total: the result of p->mode; in two-pass mode
+ * force, moment, normal force and area are the means of the two passes,
+ * active and tangent the sums of their elements, max_pen the larger,
+ * mean_pen and cop over the elements of both. pass (may be NULL) gets each
+ * pass separately ([0]: MC1 master, [1]: TZ master; forces on MC1 in both);
+ * a pass the mode does not run is zeroed. */
+void contact_eval(const contact_surface *mc1, const contact_surface *tz, const contact_params *p,
+                  const contact_motion *m, contact_cache *cache, contact_result *total, contact_result pass[2]);
+
+/* Per-element details of one pass (for tests and inspection), indexed by
+ * the master mesh's faces. origin and dir are the ray (C_e and -n_e) in
+ * the slave's body frame; slave_face is the nearest slave face the ray
+ * meets within the search distance (-1: none) at distance t; active as
+ * above, with u, F_n and C_k (slave frame) of an active element. */
+typedef struct {
+    double origin[3], dir[3];
+    long slave_face;
+    double t;
+    int active, tangent;
+    double u, fn, point[3];
+} contact_element;
+void contact_elements(const contact_surface *mc1, const contact_surface *tz, const contact_params *p,
+                      const contact_motion *m, int mc1_master, contact_element *el);
+
+#endif
