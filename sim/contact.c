@@ -15,6 +15,7 @@ struct contact_surface {
     double *elem;           /* 7 per element: centroid, unit normal, area (body frame) */
     uint32_t *elem_face;    /* mesh face of each element */
     double *fn;             /* 3 per mesh face: unit normal (zero for a degenerate face) */
+    double *tfn;            /* 3 per tree triangle (leaf order): its unit normal, fn of its face */
     double lo[3], hi[3];    /* box of the element centroids */
     contact_bvh bvh;
 };
@@ -79,6 +80,7 @@ void contact_surface_free(contact_surface *s)
     free(s->elem);
     free(s->elem_face);
     free(s->fn);
+    free(s->tfn);
     contact_bvh_free(&s->bvh);
     free(s);
 }
@@ -152,8 +154,26 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
         contact_surface_free(s);
         return sd_fail(err, SD_EDATA, "%s: every face has zero area", name);
     }
+    s->tfn = malloc((3 * s->bvh.ntris + 1) * sizeof *s->tfn);
+    if (!s->tfn) {
+        contact_surface_free(s);
+        return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
+    }
+    for (size_t j = 0; j < s->bvh.ntris; j++)
+        memcpy(s->tfn + 3 * j, s->fn + 3 * (size_t)s->bvh.face[j], 3 * sizeof(double));
     *out = s;
     return SD_OK;
+}
+
+/* Two doubles in one register (GCC/Clang vector extension: SSE2 on
+ * x86-64, each lane IEEE arithmetic as in scalar code). */
+typedef double v2d __attribute__((vector_size(16)));
+typedef long long v2di __attribute__((vector_size(16)));
+static inline v2d ld2(const double *p)
+{
+    v2d v;
+    memcpy(&v, p, sizeof v);
+    return v;
 }
 
 /* The kinematics of one pass, all in the slave frame. */
@@ -246,8 +266,12 @@ static double motion_bound(const contact_surface *Ms, const epoch *ep, const pas
     return sqrt(fro) * (sqrt(rho2) + s) + sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
 }
 
-static void run_pass(const contact_surface *Ms, const contact_surface *S, const contact_params *p, const pass_kin *k,
-                     pass_sums *o, contact_element *el, contact_cache *cache, int which)
+/* The body of a pass; inlined into run_pass_fast (no details: the hot
+ * path) and run_pass_el (per-element details), so that the compiler can
+ * drop what the hot path does not need. */
+static inline __attribute__((always_inline)) void
+run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact_params *p, const pass_kin *k,
+              pass_sums *o, contact_element *el, contact_cache *cache, int which)
 {
     memset(o, 0, sizeof *o);
     if (el) {
@@ -280,61 +304,84 @@ static void run_pass(const contact_surface *Ms, const contact_surface *S, const 
     }
     if (!el && !pass_may_touch(Ms, S, k, s))
         return;
-    const double (*R)[3] = k->R.m;
-    const double lam = p->lambda, xt = p->tangent_fraction;
-    const int moving = p->damping > 0 || p->mu > 0;
+    const double R00 = k->R.m[0][0], R01 = k->R.m[0][1], R02 = k->R.m[0][2], R10 = k->R.m[1][0], R11 = k->R.m[1][1],
+                 R12 = k->R.m[1][2], R20 = k->R.m[2][0], R21 = k->R.m[2][1], R22 = k->R.m[2][2];
+    const double T0 = k->t[0], T1 = k->t[1], T2 = k->t[2];
+    const double lam = p->lambda, xt = p->tangent_fraction, pc_ = p->c, ph = p->h, damp = p->damping, mu = p->mu,
+                 vbar = p->vbar;
+    const int nonlin = p->nonlinear;
+    const int moving = damp > 0 || mu > 0;
+    const double ax = k->a.x, ay = k->a.y, az = k->a.z, wx = k->w.x, wy = k->w.y, wz = k->w.z, bx = k->b.x,
+                 by = k->b.y, bz = k->b.z, refx = k->ref.x, refy = k->ref.y, refz = k->ref.z, sg = k->sign;
+    const double *elem = Ms->elem, *tfn = S->tfn;
+    const uint32_t D0 = pc ? pc->ep[0].id : 0, D1 = pc ? pc->ep[1].id : 0;
     /* In chunks: first find the active elements (the ray queries), then
-     * their forces; two short loops keep more independent work in flight. */
+     * their forces; two short loops keep more independent work in flight.
+     * The active elements go to arrays (one per quantity, one slot of
+     * padding), which the force loop without friction takes two at a time. */
     enum { CHUNK = 128 };
-    struct {
-        size_t i;
-        double u, C[3], n[3];
-    } act[CHUNK];
+    size_t ai[CHUNK + 1];
+    double au[CHUNK + 1], aA[CHUNK + 1], aC[3][CHUNK + 1], an[3][CHUNK + 1], Fs[CHUNK + 1];
     double F[3] = {0, 0, 0}, M[3] = {0, 0, 0}, cop[3] = {0, 0, 0}, fn_sum = 0, area = 0, pen_area = 0, max_pen = 0;
-    size_t active = 0, tangent = 0;
+    const v2d zero2 = {0, 0};
+    v2d vF[3] = {zero2, zero2, zero2}, vM[3] = {zero2, zero2, zero2}, vcop[3] = {zero2, zero2, zero2}, vfn = zero2,
+        varea = zero2, vpen = zero2, vmax = zero2;
+    size_t active = 0, tangent = 0, nwarm = 0, ncold = 0;
     for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
         size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
         for (size_t i = i0; i < i1; i++) {
-            const double *e = Ms->elem + 7 * i;
+            const double *e = elem + 7 * i;
             face_cert *fc = pc ? &pc->cert[i] : NULL;
             int warm = 0;
             if (fc) {
-                int e = fc->epoch == pc->ep[1].id;
-                warm = fc->epoch && fc->epoch == pc->ep[e].id && D[e] < fc->slack;
+                uint32_t ep = fc->epoch;
+                warm = ep && ((ep == D1 && D[1] < fc->slack) || (ep == D0 && ep != D1 && D[0] < fc->slack));
             }
             if (warm && fc->n == 0) {
-                cache->warm++;
+                nwarm++;
                 continue;   /* no slave triangle comes near this ray */
             }
             double C[3], n[3], d[3];
-            for (int q = 0; q < 3; q++) {
-                C[q] = R[q][0] * e[0] + R[q][1] * e[1] + R[q][2] * e[2] + k->t[q];
-                n[q] = R[q][0] * e[3] + R[q][1] * e[4] + R[q][2] * e[5];
-                d[q] = -n[q];
-            }
+            C[0] = R00 * e[0] + R01 * e[1] + R02 * e[2] + T0;
+            C[1] = R10 * e[0] + R11 * e[1] + R12 * e[2] + T1;
+            C[2] = R20 * e[0] + R21 * e[1] + R22 * e[2] + T2;
+            n[0] = R00 * e[3] + R01 * e[4] + R02 * e[5];
+            n[1] = R10 * e[3] + R11 * e[4] + R12 * e[5];
+            n[2] = R20 * e[3] + R21 * e[4] + R22 * e[5];
+            d[0] = -n[0];
+            d[1] = -n[1];
+            d[2] = -n[2];
             double t = s;
             long f = -1;
+            uint32_t li = UINT32_MAX;
             if (warm && fc->n > 0) {
-                cache->warm++;
-                contact_tri_list(&S->bvh, fc->x, fc->n, C, d, &t, &f);
+                nwarm++;
+                contact_tri_list(&S->bvh, fc->x, fc->n, C, d, &t, &f, &li);
             } else if (warm) {
-                cache->warm++;
-                f = contact_bvh_ray(&S->bvh, C, d, s, &t);
+                nwarm++;
+                f = contact_bvh_ray_li(&S->bvh, C, d, s, &t, &li);
             } else if (fc) {
-                cache->cold++;
+                ncold++;
                 uint32_t x[CERT_MAX];
                 int nx = contact_bvh_near(&S->bvh, C, d, s, r, x, CERT_MAX);
                 fc->epoch = pc->ep[pc->cur].id;
                 fc->slack = r - D[pc->cur];
                 fc->n = nx;
                 if (nx >= 0) {
+                    contact_tri_list(&S->bvh, x, nx, C, d, &t, &f, &li);
+                    /* the hit first: later tests then stop at its distance (the order never
+                     * changes the answer, the least (t, face) over the hits) */
+                    for (int q = 1; q < nx && f >= 0; q++)
+                        if (x[q] == li) {
+                            x[q] = x[0];
+                            x[0] = li;
+                        }
                     memcpy(fc->x, x, (size_t)nx * sizeof *x);
-                    contact_tri_list(&S->bvh, x, nx, C, d, &t, &f);
                 } else {
-                    f = contact_bvh_ray(&S->bvh, C, d, s, &t);
+                    f = contact_bvh_ray_li(&S->bvh, C, d, s, &t, &li);
                 }
             } else {
-                f = contact_bvh_ray(&S->bvh, C, d, s, &t);
+                f = contact_bvh_ray_li(&S->bvh, C, d, s, &t, &li);
             }
             if (el) {
                 contact_element *E = &el[Ms->elem_face[i]];
@@ -345,44 +392,107 @@ static void run_pass(const contact_surface *Ms, const contact_surface *S, const 
             }
             if (f < 0)
                 continue;
-            const double *nf = S->fn + 3 * (size_t)f;
+            const double *nf = tfn + 3 * (size_t)li;
             if (!(n[0] * nf[0] + n[1] * nf[1] + n[2] * nf[2] < 0))
                 continue;   /* not facing: C_e is outside the slave */
-            act[na].i = i;
-            act[na].u = t;
-            memcpy(act[na].C, C, sizeof C);
-            memcpy(act[na].n, n, sizeof n);
+            ai[na] = i;
+            au[na] = t;
+            aA[na] = e[6];
+            for (int q = 0; q < 3; q++) {
+                aC[q][na] = C[q];
+                an[q][na] = n[q];
+            }
             na++;
         }
         /* the spring forces first: a short loop of independent work */
-        double Fs[CHUNK];
-        int tn[CHUNK];
-        for (size_t j = 0; j < na; j++)
-            Fs[j] = contact_spring_force(p->nonlinear, p->c, p->h, xt, Ms->elem[7 * act[j].i + 6], act[j].u, &tn[j]);
+        int tn[CHUNK + 1];
         for (size_t j = 0; j < na; j++) {
-            const double u = act[j].u, A = Ms->elem[7 * act[j].i + 6], *C = act[j].C, *n = act[j].n;
+            Fs[j] = contact_spring_force(nonlin, pc_, ph, xt, aA[j], au[j], &tn[j]);
+            tangent += (size_t)tn[j];
+        }
+        if (!(mu > 0)) {
+            /* no friction: two elements at a time, each lane exactly the
+             * scalar arithmetic; the sums run in two lanes, added at the end */
+            if (na & 1) {   /* a padding element that adds zeros */
+                au[na] = aA[na] = Fs[na] = 0;
+                for (int q = 0; q < 3; q++)
+                    aC[q][na] = an[q][na] = 0;
+                tn[na] = 0;
+            }
+            const v2d lam2 = {lam, lam}, sg2 = {sg, sg}, damp2 = {damp, damp};
+            const v2d ax2 = {ax, ax}, ay2 = {ay, ay}, az2 = {az, az}, wx2 = {wx, wx}, wy2 = {wy, wy}, wz2 = {wz, wz};
+            const v2d bx2 = {bx, bx}, by2 = {by, by}, bz2 = {bz, bz}, rx2 = {refx, refx}, ry2 = {refy, refy},
+                      rz2 = {refz, refz};
+            for (size_t j = 0; j < na; j += 2) {
+                v2d u = ld2(au + j), A = ld2(aA + j), Fn = ld2(Fs + j);
+                v2d C0 = ld2(aC[0] + j), C1 = ld2(aC[1] + j), C2 = ld2(aC[2] + j);
+                v2d n0 = ld2(an[0] + j), n1 = ld2(an[1] + j), n2 = ld2(an[2] + j);
+                v2d lu = lam2 * u;
+                v2d K0 = C0 - lu * n0, K1 = C1 - lu * n1, K2 = C2 - lu * n2;   /* eq. 3.45 */
+                if (moving) {
+                    v2d x0 = K0 - bx2, x1 = K1 - by2, x2 = K2 - bz2;
+                    v2d v0 = ax2 + wy2 * x2 - wz2 * x1, v1 = ay2 + wz2 * x0 - wx2 * x2, v2 = az2 + wx2 * x1 - wy2 * x0;
+                    v2d vn = v0 * n0 + v1 * n1 + v2 * n2;
+                    Fn += damp2 * A * vn;                       /* eq. 2.37 */
+                    Fn = (v2d)((v2di)Fn & (Fn > zero2));        /* eq. 2.38 */
+                }
+                v2d fx = sg2 * (zero2 - Fn * n0), fy = sg2 * (zero2 - Fn * n1), fz = sg2 * (zero2 - Fn * n2);
+                v2d rx = K0 - rx2, ry = K1 - ry2, rz = K2 - rz2;
+                vF[0] += fx;                                    /* eq. 2.42 */
+                vF[1] += fy;
+                vF[2] += fz;
+                vM[0] += ry * fz - rz * fy;                     /* eq. 2.41, 2.43 */
+                vM[1] += rz * fx - rx * fz;
+                vM[2] += rx * fy - ry * fx;
+                vcop[0] += Fn * K0;
+                vcop[1] += Fn * K1;
+                vcop[2] += Fn * K2;
+                vfn += Fn;
+                varea += A;
+                vpen += A * u;
+                v2di gt = u > vmax;
+                vmax = (v2d)(((v2di)u & gt) | ((v2di)vmax & ~gt));
+                if (el) {
+                    for (int l = 0; l < 2 && j + (size_t)l < na; l++) {
+                        contact_element *E = &el[Ms->elem_face[ai[j + (size_t)l]]];
+                        E->active = 1;
+                        E->tangent = tn[j + (size_t)l];
+                        E->u = u[l];
+                        E->fn = Fn[l];
+                        E->point[0] = K0[l];
+                        E->point[1] = K1[l];
+                        E->point[2] = K2[l];
+                    }
+                }
+            }
+            active += na;
+            continue;
+        }
+        for (size_t j = 0; j < na; j++) {
+            const double u = au[j], A = aA[j], C[3] = {aC[0][j], aC[1][j], aC[2][j]},
+                         n[3] = {an[0][j], an[1][j], an[2][j]};
             int tan = tn[j];
             double Fn = Fs[j];
             double Ck[3] = {C[0] - lam * u * n[0], C[1] - lam * u * n[1], C[2] - lam * u * n[2]};   /* eq. 3.45 */
             double fm[3] = {0, 0, 0};   /* friction on the master */
             if (moving) {
-                double x[3] = {Ck[0] - k->b.x, Ck[1] - k->b.y, Ck[2] - k->b.z};
-                double v[3] = {k->a.x + k->w.y * x[2] - k->w.z * x[1], k->a.y + k->w.z * x[0] - k->w.x * x[2],
-                               k->a.z + k->w.x * x[1] - k->w.y * x[0]};
+                double x[3] = {Ck[0] - bx, Ck[1] - by, Ck[2] - bz};
+                double v[3] = {ax + wy * x[2] - wz * x[1], ay + wz * x[0] - wx * x[2], az + wx * x[1] - wy * x[0]};
                 double vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
-                Fn += p->damping * A * vn;         /* eq. 2.37: du/dt = v . n_e (v: master rel. slave) */
+                Fn += damp * A * vn;               /* eq. 2.37: du/dt = v . n_e (v: master rel. slave) */
                 Fn = Fn > 0 ? Fn : 0;              /* eq. 2.38 */
-                double vt[3] = {v[0] - vn * n[0], v[1] - vn * n[1], v[2] - vn * n[2]};
-                double sp = sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]);
-                if (p->mu > 0 && sp > 0) {
-                    double g = -contact_friction_force(p->mu, Fn, sp, p->vbar) / sp;   /* eq. 2.39 */
-                    for (int q = 0; q < 3; q++)
-                        fm[q] = g * vt[q];
+                if (mu > 0) {
+                    double vt[3] = {v[0] - vn * n[0], v[1] - vn * n[1], v[2] - vn * n[2]};
+                    double sp = sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]);
+                    if (sp > 0) {
+                        double g = -contact_friction_force(mu, Fn, sp, vbar) / sp;   /* eq. 2.39 */
+                        for (int q = 0; q < 3; q++)
+                            fm[q] = g * vt[q];
+                    }
                 }
             }
-            double sg = k->sign, fx = sg * (fm[0] - Fn * n[0]), fy = sg * (fm[1] - Fn * n[1]),
-                   fz = sg * (fm[2] - Fn * n[2]);
-            double rx = Ck[0] - k->ref.x, ry = Ck[1] - k->ref.y, rz = Ck[2] - k->ref.z;
+            double fx = sg * (fm[0] - Fn * n[0]), fy = sg * (fm[1] - Fn * n[1]), fz = sg * (fm[2] - Fn * n[2]);
+            double rx = Ck[0] - refx, ry = Ck[1] - refy, rz = Ck[2] - refz;
             F[0] += fx;                                                      /* eq. 2.42 */
             F[1] += fy;
             F[2] += fz;
@@ -393,12 +503,11 @@ static void run_pass(const contact_surface *Ms, const contact_surface *S, const 
             cop[1] += Fn * Ck[1];
             cop[2] += Fn * Ck[2];
             fn_sum += Fn;
-            tangent += (size_t)tan;
             area += A;
             pen_area += A * u;
             max_pen = u > max_pen ? u : max_pen;
             if (el) {
-                contact_element *E = &el[Ms->elem_face[act[j].i]];
+                contact_element *E = &el[Ms->elem_face[ai[j]]];
                 E->active = 1;
                 E->tangent = tan;
                 E->u = u;
@@ -408,6 +517,21 @@ static void run_pass(const contact_surface *Ms, const contact_surface *S, const 
         }
         active += na;
     }
+    if (pc) {
+        cache->warm += nwarm;
+        cache->cold += ncold;
+    }
+    /* the two lanes (zero with friction, which runs on the scalar sums) */
+    for (int q = 0; q < 3; q++) {
+        F[q] += vF[q][0] + vF[q][1];
+        M[q] += vM[q][0] + vM[q][1];
+        cop[q] += vcop[q][0] + vcop[q][1];
+    }
+    fn_sum += vfn[0] + vfn[1];
+    area += varea[0] + varea[1];
+    pen_area += vpen[0] + vpen[1];
+    max_pen = vmax[0] > max_pen ? vmax[0] : max_pen;
+    max_pen = vmax[1] > max_pen ? vmax[1] : max_pen;
     o->F = vec3_make(F[0], F[1], F[2]);
     o->M = vec3_make(M[0], M[1], M[2]);
     o->cop_num = vec3_make(cop[0], cop[1], cop[2]);
@@ -417,6 +541,18 @@ static void run_pass(const contact_surface *Ms, const contact_surface *S, const 
     o->area = area;
     o->pen_area = pen_area;
     o->max_pen = max_pen;
+}
+
+static void run_pass_fast(const contact_surface *Ms, const contact_surface *S, const contact_params *p,
+                          const pass_kin *k, pass_sums *o, contact_cache *cache, int which)
+{
+    run_pass_body(Ms, S, p, k, o, NULL, cache, which);
+}
+
+static void run_pass_el(const contact_surface *Ms, const contact_surface *S, const contact_params *p, const pass_kin *k,
+                        pass_sums *o, contact_element *el)
+{
+    run_pass_body(Ms, S, p, k, o, el, NULL, 0);
 }
 
 sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *tz, double radius, contact_cache **out,
@@ -529,12 +665,12 @@ void contact_eval(const contact_surface *mc1, const contact_surface *tz, const c
     pass_kin k;
     if (run[0]) {
         kinematics(m, 1, &k);
-        run_pass(mc1, tz, p, &k, &s[0], NULL, cache, 0);
+        run_pass_fast(mc1, tz, p, &k, &s[0], cache, 0);
         sums_to_tz(&s[0], 1, m);
     }
     if (run[1]) {
         kinematics(m, 0, &k);
-        run_pass(tz, mc1, p, &k, &s[1], NULL, cache, 1);
+        run_pass_fast(tz, mc1, p, &k, &s[1], cache, 1);
         sums_to_tz(&s[1], 0, m);
     }
     if (run[0] && run[1])
@@ -557,5 +693,5 @@ void contact_elements(const contact_surface *mc1, const contact_surface *tz, con
     pass_kin k;
     pass_sums s;
     kinematics(m, mc1_master, &k);
-    run_pass(mc1_master ? mc1 : tz, mc1_master ? tz : mc1, p, &k, &s, el, NULL, 0);
+    run_pass_el(mc1_master ? mc1 : tz, mc1_master ? tz : mc1, p, &k, &s, el);
 }

@@ -172,6 +172,7 @@ void contact_bvh_free(contact_bvh *b)
     free(b->node);
     free(b->tri);
     free(b->tri_h);
+    free(b->ray);
     free(b->face);
     memset(b, 0, sizeof *b);
 }
@@ -236,8 +237,9 @@ sd_status contact_bvh_build(const mesh *m, const char *name, contact_bvh *b, sd_
     b->node = malloc((B.n + 1) * sizeof *b->node);
     b->tri = malloc(9 * nt * sizeof *b->tri);
     b->tri_h = malloc(4 * nt * sizeof *b->tri_h);
+    b->ray = malloc(12 * nt * sizeof *b->ray);
     b->face = malloc(nt * sizeof *b->face);
-    if (!b->node || !b->tri || !b->tri_h || !b->face) {
+    if (!b->node || !b->tri || !b->tri_h || !b->ray || !b->face) {
         s = sd_fail(err, SD_EFAIL, "%s: out of memory building the contact tree", name);
         goto done;
     }
@@ -281,6 +283,17 @@ sd_status contact_bvh_build(const mesh *m, const char *name, contact_bvh *b, sd_
         h[1] = a2 / l1;
         h[2] = a2 / l2;
         h[3] = 1 / a2;
+        double *r = b->ray + 12 * i, n2 = a2 * a2;
+        for (int k = 0; k < 3; k++) {
+            r[k] = t[k];
+            r[3 + k] = cr[k];
+        }
+        r[6] = (e2[1] * cr[2] - e2[2] * cr[1]) / n2;
+        r[7] = (e2[2] * cr[0] - e2[0] * cr[2]) / n2;
+        r[8] = (e2[0] * cr[1] - e2[1] * cr[0]) / n2;
+        r[9] = (cr[1] * e1[2] - cr[2] * e1[1]) / n2;
+        r[10] = (cr[2] * e1[0] - cr[0] * e1[2]) / n2;
+        r[11] = (cr[0] * e1[1] - cr[1] * e1[0]) / n2;
     }
 done:
     free(lo);
@@ -298,21 +311,29 @@ done:
 /* The nearest hit with 0 < t <= *best among the leaf-ordered triangles
  * [first, first + n) (ties, as on a shared edge, to the lower face index). */
 static inline void leaf_test(const contact_bvh *b, uint32_t first, uint32_t n, const double o[3], const double d[3],
-                             double *best, long *hit)
+                             double *best, long *hit, uint32_t *li)
 {
     for (uint32_t i = 0; i < n; i++) {
         double tt;
-        if (contact_tri_hit(b->tri + 9 * (size_t)(first + i), o, d, &tt) && tt <= *best) {
+        if (contact_tri_hit(b->ray + 12 * (size_t)(first + i), o, d, *best, &tt) && tt <= *best) {
             long f = (long)b->face[first + i];
             if (tt < *best || *hit < 0 || f < *hit) {
                 *best = tt;
                 *hit = f;
+                *li = first + i;
             }
         }
     }
 }
 
 long contact_bvh_ray(const contact_bvh *b, const double o[3], const double d[3], double tmax, double *t_hit)
+{
+    uint32_t li;
+    return contact_bvh_ray_li(b, o, d, tmax, t_hit, &li);
+}
+
+long contact_bvh_ray_li(const contact_bvh *b, const double o[3], const double d[3], double tmax, double *t_hit,
+                        uint32_t *li)
 {
     if (b->ntris == 0 || !(tmax > 0))
         return -1;
@@ -340,6 +361,7 @@ long contact_bvh_ray(const contact_bvh *b, const double o[3], const double d[3],
     const double tpad = 4 * b->pad / dn;
     double best = tmax;
     long hit = -1;
+    uint32_t hli = 0;
     float tlim = (float)(best - t0 + tpad);
     int32_t stack[STACK];
     float stack_t[STACK];
@@ -349,7 +371,7 @@ long contact_bvh_ray(const contact_bvh *b, const double o[3], const double d[3],
         if (cur < 0) {
             uint32_t code = ~(uint32_t)cur;
             double before = best;
-            leaf_test(b, code >> 4, code & 15, o, d, &best, &hit);
+            leaf_test(b, code >> 4, code & 15, o, d, &best, &hit, &hli);
             if (best < before)
                 tlim = (float)(best - t0 + tpad);
         } else {
@@ -385,8 +407,10 @@ long contact_bvh_ray(const contact_bvh *b, const double o[3], const double d[3],
         }
         for (;;) {  /* the next pushed node still in reach of the shrinking segment */
             if (sp == 0) {
-                if (hit >= 0)
+                if (hit >= 0) {
                     *t_hit = best;
+                    *li = hli;
+                }
                 return hit;
             }
             --sp;
@@ -460,6 +484,10 @@ int contact_bvh_near(const contact_bvh *b, const double o[3], const double d[3],
     } while (0)
     int ok;
     SEG_BOX(b->lo, b->hi, ok);
+    /* the boxes' planes relative to o, grown by r and the padding (the
+     * rounding of these sums is far below the padding) */
+    const double lo_off[3] = {-grow - o[0], -grow - o[1], -grow - o[2]};
+    const double hi_off[3] = {grow - o[0], grow - o[1], grow - o[2]};
     if (!ok)
         return 0;
     int32_t cur = b->root;
@@ -476,10 +504,15 @@ int contact_bvh_near(const contact_bvh *b, const double o[3], const double d[3],
         } else {
             const bvh_node *nd = &b->node[cur];
             for (int c = 0; c < 2; c++) {
-                double lo[3] = {nd->lo[c][0], nd->lo[c][1], nd->lo[c][2]};
-                double hi[3] = {nd->hi[c][0], nd->hi[c][1], nd->hi[c][2]};
-                SEG_BOX(lo, hi, ok);
-                if (ok)
+                /* SEG_BOX without branches: the slabs' entry and exit by min/max */
+                double t0 = 0, t1 = 1;
+                for (int k = 0; k < 3; k++) {
+                    double a = (nd->lo[c][k] + lo_off[k]) * inv[k], e = (nd->hi[c][k] + hi_off[k]) * inv[k];
+                    double mn = a < e ? a : e, mx = a < e ? e : a;
+                    t0 = mn > t0 ? mn : t0;
+                    t1 = mx < t1 ? mx : t1;
+                }
+                if (t0 <= t1)
                     stack[sp++] = nd->child[c];
             }
         }
@@ -495,7 +528,8 @@ long contact_bvh_ray_list(const contact_bvh *b, const uint32_t *list, int n, con
 {
     double best = tmax;
     long hit = -1;
-    contact_tri_list(b, list, n, o, d, &best, &hit);
+    uint32_t li;
+    contact_tri_list(b, list, n, o, d, &best, &hit, &li);
     if (hit >= 0)
         *t_hit = best;
     return hit;

@@ -2,7 +2,8 @@
  * once in the surface's body frame (SPEC §6.1): binned surface-area
  * heuristic, nodes flattened depth first into one array, traversed without
  * recursion. Ray queries give the nearest triangle hit by a segment
- * (Moller-Trumbore in double precision). Boxes are float, relative to
+ * (a plane-and-barycentric-gradient test in double precision,
+ * on per-triangle data precomputed for it). Boxes are float, relative to
  * where the segment enters the tree's box and padded outward, so rounding
  * never culls a hit. The hot loop of the contact element. */
 #ifndef SADDLE_CONTACT_BVH_H
@@ -30,48 +31,57 @@ typedef struct {
     double lo[3], hi[3];/* box of the whole tree (exact, double) */
     double pad;         /* outward padding of the float boxes, mm */
     double *tri;        /* 9 per triangle in leaf order: v0, e1 = v1 - v0, e2 = v2 - v0 */
+    double *ray;        /* 12 per triangle in leaf order, for the ray test: v0, n = e1 x e2, and
+                         * g1 = (e2 x n)/|n|^2, g2 = (n x e1)/|n|^2 (barycentric gradients) */
     double *tri_h;      /* 4 per triangle: its heights over the edges opposite v0, v1, v2, and 1/(2 area) */
     uint32_t *face;     /* mesh face of each leaf-ordered triangle */
     int depth;          /* levels of inner nodes */
 } contact_bvh;
 
-/* Moller-Trumbore: does o + t d meet the triangle tri = (v0, e1, e2) at
- * some t > 0? Edges and vertices count (barycentric tolerance 1e-9). */
-static inline int contact_tri_hit(const double *tri, const double o[3], const double d[3], double *t_out)
+/* Does o + t d meet the triangle r = (v0, n, g1, g2) of contact_bvh.ray at
+ * some 0 < t <= tmax? With s = o - v0, the plane is met at t = -(s . n)/(d . n),
+ * at the point of barycentric coordinates (u, v) = (g1, g2) . (s + t d);
+ * all scaled by det = d . n (one division, for the hit only). Edges and
+ * vertices count (barycentric tolerance 1e-9). A plane met beyond tmax
+ * (by a relative margin of 1e-12, far above rounding) is rejected before
+ * the barycentric test: t_out is then never <= tmax anyway. */
+static inline __attribute__((always_inline)) int contact_tri_hit(const double *r, const double o[3], const double d[3],
+                                                                 double tmax, double *t_out)
 {
     const double eps = 1e-9;
-    const double *e1 = tri + 3, *e2 = tri + 6;
-    double p[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
-    double det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
-    if (det == 0)
-        return 0;   /* the ray is parallel to the triangle's plane */
-    /* barycentric tests scaled by |det|: one division, for the hit only */
-    double sg = det > 0 ? 1 : -1, ad = sg * det, lo = -eps * ad, hi = (1 + eps) * ad;
-    double s[3] = {o[0] - tri[0], o[1] - tri[1], o[2] - tri[2]};
-    double u = sg * (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]);
-    if (u < lo || u > hi)
+    const double *n = r + 3, *g1 = r + 6, *g2 = r + 9;
+    double s0 = o[0] - r[0], s1 = o[1] - r[1], s2 = o[2] - r[2];
+    double det = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
+    double tn = -(s0 * n[0] + s1 * n[1] + s2 * n[2]);
+    double sg = det > 0 ? 1 : -1, ad = sg * det, st = sg * tn;
+    if (!(st > 0) || st > ad * (tmax * (1 + 1e-12)))
+        return 0;   /* parallel (det = 0), behind the origin or beyond tmax */
+    /* (s + t d) det sg, the sign folded in (exact: sg = +-1) */
+    double q0 = ad * s0 + st * d[0], q1 = ad * s1 + st * d[1], q2 = ad * s2 + st * d[2];
+    double u = g1[0] * q0 + g1[1] * q1 + g1[2] * q2, v = g2[0] * q0 + g2[1] * q1 + g2[2] * q2;
+    double lo = -eps * ad, hi = (1 + eps) * ad;
+    if ((u < lo) | (v < lo) | (u + v > hi))
         return 0;
-    double q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0]};
-    double v = sg * (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]);
-    if (v < lo || u + v > hi)
-        return 0;
-    double tt = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) / det;
-    *t_out = tt;
-    return tt > 0;
+    *t_out = tn / det;
+    return 1;
 }
 
 /* Nearest hit with 0 < t <= *best among the n leaf-order triangles of
- * list (ties, as on a shared edge, go to the lower face index). */
-static inline void contact_tri_list(const contact_bvh *b, const uint32_t *list, int n, const double o[3],
-                                    const double d[3], double *best, long *hit)
+ * list (ties, as on a shared edge, go to the lower face index); *li gets
+ * the leaf-order index of the hit. The answer is the smallest (t, face)
+ * over the hits, whatever the order of the list. */
+static inline __attribute__((always_inline)) void contact_tri_list(const contact_bvh *b, const uint32_t *list, int n,
+                                                                   const double o[3], const double d[3], double *best,
+                                                                   long *hit, uint32_t *li)
 {
     for (int i = 0; i < n; i++) {
         double tt;
-        if (contact_tri_hit(b->tri + 9 * (size_t)list[i], o, d, &tt) && tt <= *best) {
+        if (contact_tri_hit(b->ray + 12 * (size_t)list[i], o, d, *best, &tt) && tt <= *best) {
             long f = (long)b->face[list[i]];
             if (tt < *best || *hit < 0 || f < *hit) {
                 *best = tt;
                 *hit = f;
+                *li = list[i];
             }
         }
     }
@@ -89,6 +99,11 @@ void contact_bvh_free(contact_bvh *b);
  * ray through a shared edge is never lost between two triangles. Returns
  * the mesh face index and sets *t_hit, or returns -1. */
 long contact_bvh_ray(const contact_bvh *b, const double o[3], const double d[3], double tmax, double *t_hit);
+
+/* contact_bvh_ray that also sets *li to the leaf-order index of the hit
+ * (unchanged on a miss). */
+long contact_bvh_ray_li(const contact_bvh *b, const double o[3], const double d[3], double tmax, double *t_hit,
+                        uint32_t *li);
 
 /* Every triangle that may come within distance r of the segment o + t d,
  * 0 <= t <= tmax, |d| = 1: up to max leaf-order triangle indices into out;
