@@ -20,6 +20,8 @@
 #        |  saddle-dilate      cartilage, t = 1.2 mm, 1 Laplacian iteration
 #        |  saddle-crop        faces within 4 mm of the opposing bone, largest patch
 #   out/<id>/surfaces/detail/<bone>-cartilage.ply + <bone>-cartilage.quality.json
+#        |  saddle-frame: PCA frames (MC1-3), paraboloid frame (TZ)   eq. 3.22-3.32
+#   out/<id>/frames.json
 #
 # Later stages (frames, poses, model, equilibrium, experiments) are added here
 # as they land.
@@ -52,7 +54,8 @@ opposing_mc1 = tz
 subject_results = $(OUT)/$(1)/volumes/reference.json $(OUT)/$(1)/volumes/detail.json \
   $(foreach b,$(reference_bones),$(OUT)/$(1)/surfaces/reference/$(b).quality.json) \
   $(foreach b,$(detail_bones),$(OUT)/$(1)/surfaces/detail/$(b).quality.json \
-                              $(OUT)/$(1)/surfaces/detail/$(b)-cartilage.quality.json)
+                              $(OUT)/$(1)/surfaces/detail/$(b)-cartilage.quality.json) \
+  $(OUT)/$(1)/frames.json
 
 .PHONY: all samples results status
 
@@ -107,7 +110,7 @@ args = $$(cat $(OUT)/$*/params/$(1).args)
 # A subject whose subject.json is invalid has its .args files set aside (in
 # params/.kept, mtimes kept, back when it is fixed); its stages then fail
 # with saddle-params' message while `make -k` goes on with the others.
-params_files = ingest smooth-reference smooth-detail correct laplace-reference laplace-detail dilate crop
+params_files = ingest smooth-reference smooth-detail correct laplace-reference laplace-detail dilate crop frame
 subject_json = $(or $(wildcard $(SUBJECTS)/$(1)/subject.json),-)
 $(foreach id,$(ids),$(shell p=$(OUT)/$(id)/params; mkdir -p $$p/.kept $(OUT)/$(id)/logs && \
   { mv $$p/.kept/*.args $$p/ 2>/dev/null; \
@@ -155,6 +158,11 @@ $(OUT)/%/surfaces/detail/$(1)-cartilage.quality.json: $(OUT)/%/surfaces/detail/$
 	$$(call stage,detail-$(1)-cartilage-quality,$(BIN)/saddle-quality --report $$@ $$<)
 endef
 $(foreach b,$(detail_bones),$(eval $(call cartilage,$(b))))
+
+# Bone frames (SPEC §4) on the reference surfaces: PCA frames of MC1-MC3, the
+# paraboloid frame of TZ on its articular patch.
+$(OUT)/%/frames.json: $(foreach b,$(reference_bones),$(OUT)/%/surfaces/reference/$(b).ply) $(OUT)/%/params/frame.args $(BIN)/saddle-frame
+	$(call stage,frame,$(BIN)/saddle-frame $(call args,frame) --patch $(OUT)/$*/surfaces/reference/tz-articular.ply --report $(OUT)/$*/frames.report.json $(foreach b,$(reference_bones),$(OUT)/$*/surfaces/reference/$(b).ply) $@)
 
 # Per subject, each result: done (up to date), stale (exists, out of date),
 # missing; and the stages whose last run failed.

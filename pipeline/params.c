@@ -35,9 +35,11 @@ static const param_def defs[] = {
     {"surfaces", "crop_distance", "crop", "--distance", P_NUMBER, "4", 0, 100, NULL},
     {"surfaces", "crop_box", "crop", "--box", P_NUMBERS, NULL, -1e6, 1e6, "6"},
     {"surfaces", "crop_sphere", "crop", "--sphere", P_NUMBERS, NULL, -1e6, 1e6, "4"},
+    {"frames", "select_distance", "frame", "--select-distance", P_NUMBER, NULL, 0, 100, NULL},
+    {"frames", "select_sphere", "frame", "--select-sphere", P_NUMBERS, NULL, -1e6, 1e6, "4"},
 };
 static const char *const bones[4] = {"tz", "mc1", "mc2", "mc3"};
-static const char *const top_keys[] = {"labels", "side", "surfaces", "about", NULL};
+static const char *const top_keys[] = {"labels", "side", "surfaces", "frames", "about", NULL};
 
 static params_file *file_for(params_file *files, size_t max, size_t *n, const char *name, sd_error *err)
 {
@@ -133,16 +135,16 @@ static sd_status check_keys(const json_t *subject, const char *where, sd_error *
         for (int i = 0; top_keys[i]; i++)
             ok |= strcmp(key, top_keys[i]) == 0;
         if (!ok)
-            return sd_fail(err, SD_EDATA, "%s: unknown key \"%s\" (expected labels, side, surfaces)", where, key);
-        if (strcmp(key, "surfaces") == 0) {
+            return sd_fail(err, SD_EDATA, "%s: unknown key \"%s\" (expected labels, side, surfaces, frames)", where, key);
+        if (strcmp(key, "surfaces") == 0 || strcmp(key, "frames") == 0) {
             if (!json_is_object(val))
-                return sd_fail(err, SD_EDATA, "%s: \"surfaces\" is not an object", where);
+                return sd_fail(err, SD_EDATA, "%s: \"%s\" is not an object", where, key);
             const char *k2;
             const json_t *v2;
             json_object_foreach((json_t *)val, k2, v2) {
                 (void)v2;
-                if (!known_key("surfaces", k2))
-                    return sd_fail(err, SD_EDATA, "%s: unknown key \"surfaces.%s\"", where, k2);
+                if (!known_key(key, k2))
+                    return sd_fail(err, SD_EDATA, "%s: unknown key \"%s.%s\"", where, key, k2);
             }
         }
     }

@@ -23,17 +23,17 @@ stages() { sed 's|^[^ ]*/saddle-\([a-z]*\) .*|\1|' "$tmp/launched" | sort | uniq
 "$bin/saddle-phantom" --seed 3 "$tmp/subjects/p3" > /dev/null
 pipe all > "$tmp/log1" 2>&1 || { cat "$tmp/log1"; exit 1; }
 echo "first run: $(stages)"
-ok "all 39 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 39 ]'
-ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 ingest=2 isosurface=6 laplace=6 quality=8 smooth=6 summary=1 " ]'
+ok "all 40 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 40 ]'
+ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 frame=1 ingest=2 isosurface=6 laplace=6 quality=8 smooth=6 summary=1 " ]'
 ok "cartilage patches and quality reports exist" '[ -s $tmp/out/p3/surfaces/detail/mc1-cartilage.ply ] && [ -s $tmp/out/p3/surfaces/reference/mc3.quality.json ]'
-ok "a log and a wall time per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 39 ] && [ $(ls $tmp/out/p3/logs/*.time | wc -l) -eq 39 ]'
+ok "a log and a wall time per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 40 ] && [ $(ls $tmp/out/p3/logs/*.time | wc -l) -eq 40 ]'
 ok "summary.json and summary.csv" '[ -s $tmp/out/p3/summary.json ] && [ $(wc -l < $tmp/out/summary.csv) -eq 2 ] && grep -q "^p3," $tmp/out/summary.csv'
 
 : > "$tmp/launched"
 pipe all > "$tmp/log2" 2>&1
 ok "a second run runs nothing" '[ ! -s $tmp/launched ]'
 pipe status > "$tmp/status"
-ok "status: every result done" '! grep -qv " done$" $tmp/status && [ $(wc -l < $tmp/status) -eq 10 ]'
+ok "status: every result done" '! grep -qv " done$" $tmp/status && [ $(wc -l < $tmp/status) -eq 11 ]'
 
 touch "$tmp/subjects/p3/detail.nii.gz"
 pipe status > "$tmp/status"
