@@ -161,30 +161,57 @@ sd_status correct_accuracy_eval(const mesh *m, const double *pts, size_t npts, c
     return SD_OK;
 }
 
-sd_status correct_mesh(mesh *m, const double *pts, size_t npts, int rings, correct_report *rep, sd_error *err)
+void correct_defaults(correct_params *p, const volume *labels)
+{
+    double h = 0;
+    for (int a = 0; a < 3; a++)
+        if (labels->voxel[a] > h)
+            h = labels->voxel[a];
+    p->rings = CORRECT_RINGS_AUTO;
+    p->sigma = CORRECT_SIGMA_VOXELS * h;
+}
+
+static double dist2(const double *a, const double *b)
+{
+    double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
+    return dx * dx + dy * dy + dz * dz;
+}
+
+sd_status correct_mesh(mesh *m, const double *pts, size_t npts, const correct_params *p, correct_report *rep,
+                       sd_error *err)
 {
     correct_report local;
     if (!rep)
         rep = &local;
     memset(rep, 0, sizeof *rep);
     sd_status s;
-    if (rings < 1 || rings > 64)
-        return sd_fail(err, SD_EUSAGE, "correct: rings must be in 1..64 (got %d)", rings);
+    int rings = p->rings;
+    if (rings < 0 || rings > 64)
+        return sd_fail(err, SD_EUSAGE, "correct: rings must be 0 (Gaussian) or in 1..64 (got %d)", rings);
+    if (rings == CORRECT_RINGS_AUTO && !(p->sigma > 0 && isfinite(p->sigma)))
+        return sd_fail(err, SD_EUSAGE, "correct: the filter's sigma must be a positive number (got %g)", p->sigma);
     if (m->nv > UINT32_MAX - 1)
         return sd_fail(err, SD_EDATA, "correct: too many vertices (%zu)", m->nv);
     if (!m->vn && (s = mesh_compute_normals(m, err)))
         return s;
     size_t nv = m->nv;
     size_t qcap = 1024;
-    uint32_t *stamp = rings > 1 ? calloc(nv ? nv : 1, sizeof *stamp) : NULL;
-    uint32_t *queue = rings > 1 ? malloc(qcap * sizeof *queue) : NULL;
+    /* hop limit of the walk: K for the K-ring; for the Gaussian only the
+     * radius stops it (every hop stays inside the ball) */
+    int gauss = rings == CORRECT_RINGS_AUTO;
+    int hops = gauss ? INT32_MAX : rings;
+    double radius = CORRECT_TRUNCATE * p->sigma;
+    double r2 = gauss ? radius * radius : INFINITY, inv2s2 = gauss ? 1 / (2 * p->sigma * p->sigma) : 0;
+    int walk = rings != 1;
+    uint32_t *stamp = walk ? calloc(nv ? nv : 1, sizeof *stamp) : NULL;
+    uint32_t *queue = walk ? malloc(qcap * sizeof *queue) : NULL;
     double *D = malloc((npts ? npts : 1) * sizeof *D);
     uint32_t *near = malloc((npts ? npts : 1) * sizeof *near);
     double *Dbar = calloc(nv ? nv : 1, sizeof *Dbar);
     size_t *cnt = calloc(nv ? nv : 1, sizeof *cnt);
     double *Dt = calloc(nv ? nv : 1, sizeof *Dt);
     mesh_rings r = {0};
-    if (!D || !near || !Dbar || !cnt || !Dt || (rings > 1 && (!stamp || !queue))) {
+    if (!D || !near || !Dbar || !cnt || !Dt || (walk && (!stamp || !queue))) {
         s = sd_fail(err, SD_EFAIL, "correct: out of memory");
         goto done;
     }
@@ -202,25 +229,35 @@ sd_status correct_mesh(mesh *m, const double *pts, size_t npts, int rings, corre
         }
     if ((s = mesh_rings_build(m, &r, err)))
         goto done;
-    /* D-tilde (eq. 3.20): mean of D-bar over the neighbours that have one;
-     * for rings > 1 a breadth-first walk marks the K-ring with a stamp */
-    double shift_sum = 0;
+    /* D-tilde (eq. 3.20): (weighted) mean of D-bar over the neighbours that
+     * have one; beyond the 1-ring a breadth-first walk marks the
+     * neighbourhood with a stamp: level by level up to `hops` levels, and
+     * for the Gaussian only through vertices inside the ball of
+     * CORRECT_TRUNCATE sigma (v_i itself takes part with weight 1) */
+    double shift_sum = 0, nbr_sum = 0;
     for (size_t i = 0; i < nv; i++) {
-        double sum = 0;
-        size_t c = 0;
-        if (rings == 1) {
+        double sum = 0, c = 0;
+        size_t members = 0;
+        if (gauss && cnt[i]) {
+            sum = Dbar[i];
+            c = 1;
+        }
+        members += (size_t)gauss;
+        if (!walk) {
             for (size_t e = r.start[i]; e < r.start[i + 1]; e++) {
                 uint32_t j = r.nbr[e];
+                members++;
                 if (cnt[j]) {
                     sum += Dbar[j];
                     c++;
                 }
             }
         } else {
+            const double *vi = m->v + 3 * i;
             size_t head = 0, tail = 0;
             stamp[i] = (uint32_t)i + 1;
             queue[tail++] = (uint32_t)i;
-            for (int k = 0; k < rings; k++) {
+            for (int k = 0; k < hops && head < tail; k++) {
                 size_t level_end = tail;
                 for (; head < level_end; head++) {
                     uint32_t u = queue[head];
@@ -228,6 +265,9 @@ sd_status correct_mesh(mesh *m, const double *pts, size_t npts, int rings, corre
                         uint32_t j = r.nbr[e];
                         if (stamp[j] == (uint32_t)i + 1)
                             continue;
+                        double dj = dist2(m->v + 3 * (size_t)j, vi);
+                        if (dj > r2)
+                            continue;       /* members lie inside the ball */
                         stamp[j] = (uint32_t)i + 1;
                         if (tail == qcap) {
                             size_t ncap = 2 * qcap;
@@ -240,15 +280,18 @@ sd_status correct_mesh(mesh *m, const double *pts, size_t npts, int rings, corre
                             qcap = ncap;
                         }
                         queue[tail++] = j;
+                        members++;
                         if (cnt[j]) {
-                            sum += Dbar[j];
-                            c++;
+                            double w = gauss ? exp(-dj * inv2s2) : 1.0;
+                            sum += w * Dbar[j];
+                            c += w;
                         }
                     }
                 }
             }
         }
-        Dt[i] = c ? sum / (double)c : 0.0;
+        nbr_sum += (double)members;
+        Dt[i] = c > 0 ? sum / c : 0.0;
         double a = fabs(Dt[i]);
         shift_sum += a;
         if (a > rep->shift_max)
@@ -257,6 +300,7 @@ sd_status correct_mesh(mesh *m, const double *pts, size_t npts, int rings, corre
             rep->vertices_moved++;
     }
     rep->shift_mean = nv ? shift_sum / (double)nv : 0;
+    rep->neighbours_mean = nv ? nbr_sum / (double)nv : 0;
     for (size_t i = 0; i < nv; i++)
         for (int a = 0; a < 3; a++)
             m->v[3 * i + a] -= Dt[i] * m->vn[3 * i + a];

@@ -55,17 +55,66 @@ typedef struct {
     size_t vertices_moved;          /* vertices with a nonzero D-tilde */
     double shift_mean;              /* mean |D-tilde| over all vertices, mm */
     double shift_max;               /* max |D-tilde| */
+    double neighbours_mean;         /* mean size of the D-tilde neighbourhood (v_i counted if in it) */
 } correct_report;
 
+/* Neighbourhood of D-tilde (eq. 3.20).
+ * - rings = K >= 1: the plain mean over the vertices within K edges of v_i
+ *   (v_i excluded); K = 1 is SPEC §3 step 5 / eq. 3.20 (the 1-ring),
+ *   `saddle-correct --rings 1`.
+ * - rings = 0 (CORRECT_RINGS_AUTO, the default): a Gaussian mean filter of
+ *   D-bar on the surface, D-tilde_i = sum_j w_j D-bar_j / sum_j w_j with
+ *   w_j = exp(-|v_j - v_i|^2 / (2 sigma^2)) over v_i itself and every
+ *   vertex reachable from v_i along mesh edges through vertices within
+ *   3 sigma of v_i (walking along edges keeps the filter on one sheet
+ *   where the bone is thinner than that); sigma = the largest voxel edge of
+ *   the label volume (correct_defaults).
+ * Why the default is a Gaussian sized by the voxel: the boundary points are
+ * the voxel faces, so D-bar carries the staircase's quantisation error,
+ * whose amplitude and period are the voxel edge of the coarsest axis, and
+ * D-tilde is the filter meant to cancel it (thesis: "similar to mean
+ * filtering"). A 1-ring reaches about one edge of the marching-cubes mesh,
+ * i.e. about one voxel of the grid's own spacing, so on an anisotropic grid
+ * it averages the coarse axis's steps over too few fine voxels and the
+ * corrected surface follows the staircase. A Gaussian of one coarse voxel
+ * averages it out in every direction on the surface while weighting the
+ * vertex's own surroundings most, so that real changes of the offset (at
+ * edges and corners of a bone) are blurred less than by a uniform ball.
+ * Measured (mean |error|, mm):
+ *   voxelised spheres (r = 6, 10, 15 mm, seven placements on the grid; box
+ *   7, marching cubes, correction), radial error, worst placement:
+ *   0.52 mm isotropic 1-ring 0.044, default 0.028; 0.99 x 0.52 x 0.52 mm
+ *   1-ring 0.071, default 0.035; 0.34 x 0.38 x 0.34 mm 0.029, 0.018;
+ *   phantom detail TZ and MC1 (seeds 1, 2; box 3), against the same bone
+ *   from the 0.34 mm reference image: uncorrected 0.069-0.085, 1-ring
+ *   0.081-0.089 (worse than none: it follows the staircase), default
+ *   0.060-0.072; E (eq. 3.12, against the voxel faces themselves) falls by
+ *   7-9 % with the default and by 16-28 % with the 1-ring, which fits the
+ *   staircase (thesis Table 3.2 likewise has the filtered correction at a
+ *   larger E than the unfiltered one). A uniform mean over a 1.5-voxel ball
+ *   met the sphere target too (0.040) but raised E by up to 3 % on the
+ *   phantom, hence the Gaussian weights and v_i's part in the mean. */
+typedef struct {
+    int rings;              /* 0: Gaussian of `sigma`; K >= 1: K-ring mean */
+    double sigma;           /* mm, for rings = 0 */
+} correct_params;
+
+#define CORRECT_RINGS_AUTO 0
+#define CORRECT_SIGMA_VOXELS 1.0    /* sigma in largest voxel edges */
+#define CORRECT_TRUNCATE 3.0        /* neighbourhood radius in sigmas */
+
+/* rings = 0, sigma = CORRECT_SIGMA_VOXELS x the largest voxel edge of
+ * `labels` (the column norms of its affine). */
+void correct_defaults(correct_params *p, const volume *labels);
+
 /* The correction: D-bar_i = mean of D over the points whose nearest vertex
- * is v_i; D-tilde_i = mean of D-bar_j over the neighbours j of v_i that
- * have a D-bar, 0 if none (eq. 3.20); v_i <- v_i - D-tilde_i n_i, all at
- * once; normals are then recomputed and the accuracy measured again.
- * rings = 1 is SPEC §3 step 5 / eq. 3.20: the neighbours are the 1-ring.
- * rings = K > 1 averages over all vertices within K edges of v_i (v_i
- * itself excluded): a wider mean filter of D-bar for coarse voxels, whose
- * staircase terraces are wider than a 1-ring. Normals are computed here if
- * missing. rep may be NULL. */
-sd_status correct_mesh(mesh *m, const double *pts, size_t npts, int rings, correct_report *rep, sd_error *err);
+ * is v_i; D-tilde_i = (weighted) mean of D-bar_j over the neighbourhood of
+ * v_i (see correct_params) among the vertices that have a D-bar, 0 if none
+ * (eq. 3.20);
+ * v_i <- v_i - D-tilde_i n_i, all at once; normals are then recomputed and
+ * the accuracy measured again. Normals are computed here if missing.
+ * rep may be NULL. */
+sd_status correct_mesh(mesh *m, const double *pts, size_t npts, const correct_params *p, correct_report *rep,
+                       sd_error *err);
 
 #endif

@@ -11,6 +11,8 @@ void crop_defaults(crop_params *p)
     memset(p, 0, sizeof *p);
     p->mode = CROP_DISTANCE;
     p->distance = 4.0;
+    p->grow_angle = CROP_GROW_ANGLE;
+    p->grow_distance = -1;      /* CROP_GROW_DISTANCE x distance */
 }
 
 typedef struct {
@@ -148,6 +150,157 @@ static void centroid(const mesh *m, size_t t, double c[3])
         c[a] = (m->v[3 * (size_t)f[0] + a] + m->v[3 * (size_t)f[1] + a] + m->v[3 * (size_t)f[2] + a]) / 3.0;
 }
 
+/* (Twice the area times) the normal of face t. */
+static void face_cross(const mesh *m, size_t t, double n[3])
+{
+    const double *a = m->v + 3 * (size_t)m->f[3 * t], *b = m->v + 3 * (size_t)m->f[3 * t + 1],
+                 *c = m->v + 3 * (size_t)m->f[3 * t + 2];
+    double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    n[0] = ab[1] * ac[2] - ab[2] * ac[1];
+    n[1] = ab[2] * ac[0] - ab[0] * ac[2];
+    n[2] = ab[0] * ac[1] - ab[1] * ac[0];
+}
+
+typedef struct {
+    double d;
+    uint32_t t;
+} heap_item;
+
+static void heap_push(heap_item *h, size_t *n, heap_item x)
+{
+    size_t i = (*n)++;
+    while (i > 0) {
+        size_t p = (i - 1) / 2;
+        if (h[p].d < x.d || (h[p].d == x.d && h[p].t <= x.t))
+            break;
+        h[i] = h[p];
+        i = p;
+    }
+    h[i] = x;
+}
+
+static heap_item heap_pop(heap_item *h, size_t *n)
+{
+    heap_item top = h[0], x = h[--(*n)];
+    size_t i = 0;
+    for (;;) {
+        size_t l = 2 * i + 1, r = l + 1, c = i;
+        heap_item best = x;
+        if (l < *n && (h[l].d < best.d || (h[l].d == best.d && h[l].t < best.t))) {
+            c = l;
+            best = h[l];
+        }
+        if (r < *n && (h[r].d < best.d || (h[r].d == best.d && h[r].t < best.t))) {
+            c = r;
+            best = h[r];
+        }
+        if (c == i)
+            break;
+        h[i] = h[c];
+        i = c;
+    }
+    if (*n > 0)
+        h[i] = x;
+    return top;
+}
+
+sd_status crop_grow(const mesh *m, unsigned char *keep, double angle_deg, double max_dist, size_t *grown,
+                    sd_error *err)
+{
+    *grown = 0;
+    size_t nf = m->nf;
+    /* the contact zone's mean normal (area-weighted) */
+    double nbar[3] = {0, 0, 0};
+    for (size_t t = 0; t < nf; t++)
+        if (keep[t]) {
+            double n[3];
+            face_cross(m, t, n);
+            for (int a = 0; a < 3; a++)
+                nbar[a] += n[a];
+        }
+    double ln = sqrt(nbar[0] * nbar[0] + nbar[1] * nbar[1] + nbar[2] * nbar[2]);
+    if (!(ln > 0) || !(angle_deg > 0) || !(max_dist > 0))
+        return SD_OK;
+    double cmin = cos(angle_deg * acos(-1.0) / 180.0);
+    /* face adjacency through edges shared by exactly two faces */
+    size_t ne = 3 * nf;
+    edge_rec *e = malloc((ne ? ne : 1) * sizeof *e);
+    uint32_t *adj = malloc((ne ? ne : 1) * sizeof *adj);
+    unsigned char *nadj = calloc(nf ? nf : 1, 1), *ok = calloc(nf ? nf : 1, 1);
+    double *dist = malloc((nf ? nf : 1) * sizeof *dist), *cen = malloc((nf ? 3 * nf : 1) * sizeof *cen);
+    heap_item *h = malloc((ne + nf + 1) * sizeof *h);
+    if (!e || !adj || !nadj || !ok || !dist || !cen || !h) {
+        free(e);
+        free(adj);
+        free(nadj);
+        free(ok);
+        free(dist);
+        free(cen);
+        free(h);
+        return sd_fail(err, SD_EFAIL, "crop: out of memory");
+    }
+    for (size_t t = 0; t < nf; t++) {
+        for (int k = 0; k < 3; k++) {
+            uint32_t u = m->f[3 * t + k], v = m->f[3 * t + (k + 1) % 3];
+            e[3 * t + (size_t)k] = (edge_rec){u < v ? u : v, u < v ? v : u, (uint32_t)t};
+        }
+        double n[3];
+        face_cross(m, t, n);
+        double l = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        ok[t] = l > 0 && (n[0] * nbar[0] + n[1] * nbar[1] + n[2] * nbar[2]) >= cmin * l * ln;
+        centroid(m, t, cen + 3 * t);
+        dist[t] = keep[t] ? 0 : INFINITY;
+    }
+    qsort(e, ne, sizeof *e, edge_cmp);
+    for (size_t k = 0; k < ne;) {
+        size_t k1 = k + 1;
+        while (k1 < ne && e[k1].a == e[k].a && e[k1].b == e[k].b)
+            k1++;
+        if (k1 - k == 2) {
+            uint32_t x = e[k].face, y = e[k + 1].face;
+            adj[3 * (size_t)x + nadj[x]++] = y;
+            adj[3 * (size_t)y + nadj[y]++] = x;
+        }
+        k = k1;
+    }
+    free(e);
+    /* multi-source Dijkstra from the contact zone over faces inside the
+     * cone, steps between centroids; stop beyond max_dist */
+    size_t nh = 0;
+    for (size_t t = 0; t < nf; t++)
+        if (keep[t])
+            heap_push(h, &nh, (heap_item){0, (uint32_t)t});
+    while (nh > 0) {
+        heap_item it = heap_pop(h, &nh);
+        if (it.d > dist[it.t])
+            continue;
+        for (unsigned k = 0; k < nadj[it.t]; k++) {
+            uint32_t w = adj[3 * (size_t)it.t + k];
+            if (!ok[w])
+                continue;
+            const double *a = cen + 3 * (size_t)it.t, *b = cen + 3 * (size_t)w;
+            double d = it.d + sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                                   (a[2] - b[2]) * (a[2] - b[2]));
+            if (d <= max_dist && d < dist[w]) {
+                dist[w] = d;
+                heap_push(h, &nh, (heap_item){d, w});     /* at most 3 pushes per face improvement */
+            }
+        }
+    }
+    for (size_t t = 0; t < nf; t++)
+        if (!keep[t] && isfinite(dist[t])) {
+            keep[t] = 1;
+            (*grown)++;
+        }
+    free(adj);
+    free(nadj);
+    free(ok);
+    free(dist);
+    free(cen);
+    free(h);
+    return SD_OK;
+}
+
 sd_status crop_mesh(const mesh *in, const mesh *opposing, const crop_params *p, mesh *out, crop_report *rep,
                     sd_error *err)
 {
@@ -162,6 +315,8 @@ sd_status crop_mesh(const mesh *in, const mesh *opposing, const crop_params *p, 
     if (p->mode == CROP_DISTANCE) {
         if (!(p->distance > 0) || !isfinite(p->distance))
             return sd_fail(err, SD_EUSAGE, "crop: distance must be a positive number (got %g)", p->distance);
+        if (!(p->grow_angle >= 0 && p->grow_angle < 180) || !isfinite(p->grow_distance))
+            return sd_fail(err, SD_EUSAGE, "crop: grow angle must be in [0, 180) degrees and the grow distance finite");
         if (!opposing || opposing->nf == 0)
             return sd_fail(err, SD_EDATA, "crop: the opposing surface has no faces");
     } else if (p->mode == CROP_BOX) {
@@ -227,9 +382,20 @@ sd_status crop_mesh(const mesh *in, const mesh *opposing, const crop_params *p, 
         free(keep);
         return s;
     }
+    if (p->mode == CROP_DISTANCE && p->grow_angle > 0) {
+        size_t contact = 0;
+        for (size_t t = 0; t < in->nf; t++)
+            contact += keep[t];
+        rep->contact_faces = contact;
+        double gd = p->grow_distance >= 0 ? p->grow_distance : CROP_GROW_DISTANCE * p->distance;
+        if ((s = crop_grow(in, keep, p->grow_angle, gd, &rep->grown_faces, err))) {
+            free(keep);
+            return s;
+        }
+    }
     for (size_t t = 0; t < in->nf; t++)
         rep->kept += keep[t];
-    rep->dropped_faces = rep->selected - rep->kept;
+    rep->dropped_faces = rep->selected - (rep->kept - rep->grown_faces);
     s = crop_extract(in, keep, out, err);
     free(keep);
     if (s)

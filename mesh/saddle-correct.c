@@ -25,8 +25,12 @@ static void usage(void)
            "                       reference point of a boundary voxel: its outer face\n"
            "                       (the segmented boundary) or its centre, as the thesis\n"
            "                       did (shrinks by about half a voxel) [faces]\n"
-           "  --rings K            average D-bar over the vertices within K edges; 1 is\n"
-           "                       the 1-ring of eq. 3.20 (SPEC); 2 suits coarse voxels [1]\n"
+           "  --sigma S            D-tilde = Gaussian-weighted mean of D-bar (sigma S mm) over\n"
+           "                       the vertex and the vertices reachable along edges within\n"
+           "                       3 S of it [the largest voxel edge of LABELS: the filter\n"
+           "                       averages out the staircase of the coarsest axis]\n"
+           "  --rings K            D-tilde = plain mean of D-bar over the vertices within K\n"
+           "                       edges instead; --rings 1 is eq. 3.20 (SPEC §3 step 5)\n"
            "  --report F           JSON side file: accuracy before/after (mean |D|, SD,\n"
            "                       signed mean), points, vertices moved\n"
            "  --help               this text\n"
@@ -51,13 +55,15 @@ int main(int argc, char **argv)
     static const struct option opts[] = {{"label", required_argument, 0, 'l'},
                                          {"reference", required_argument, 0, 'r'},
                                          {"rings", required_argument, 0, 'k'},
+                                         {"sigma", required_argument, 0, 'd'},
                                          {"report", required_argument, 0, 'R'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
     long label = -1;
     correct_reference ref = CORRECT_REF_FACES;
     const char *report_path = NULL;
-    long rings = 1;
+    long rings = -1;            /* -1: not given */
+    double sigma = -1;          /* -1: not given (default: largest voxel edge) */
     opterr = 0;
     int c;
     while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -78,6 +84,10 @@ int main(int argc, char **argv)
             if (cli_long(optarg, &rings) || rings < 1 || rings > 64)
                 return cli_usage(VERB, "--rings: expected an integer 1..64, got \"%s\"", optarg);
             break;
+        case 'd':
+            if (cli_double(optarg, &sigma) || !(sigma > 0))
+                return cli_usage(VERB, "--sigma: expected a positive number of mm, got \"%s\"", optarg);
+            break;
         case 'R':
             report_path = optarg;
             break;
@@ -90,6 +100,8 @@ int main(int argc, char **argv)
     }
     if (label < 0)
         return cli_usage(VERB, "--label is required");
+    if (rings > 0 && sigma > 0)
+        return cli_usage(VERB, "--rings and --sigma exclude each other");
     if (argc - optind != 3)
         return cli_usage(VERB, "expected LABELS.nii.gz IN.ply OUT.ply");
     const char *lab_path = argv[optind], *in_path = argv[optind + 1], *out_path = argv[optind + 2];
@@ -101,6 +113,7 @@ int main(int argc, char **argv)
     double *pts = NULL;
     size_t npts = 0;
     correct_report rep;
+    correct_params cp = {0};
     sd_status s = surf_read_labels(lab_path, (int)label, &lab, NULL, &err);
     if (!s)
         s = surf_read_mesh(in_path, &m, &err);
@@ -108,7 +121,14 @@ int main(int argc, char **argv)
         s = surf_require_closed(&m, in_path, "the correction needs the closed surface of the bone", &err);
     if (!s)
         s = correct_boundary_points(&lab, (int)label, ref, lab_path, &pts, &npts, &err);
-    if (!s && (s = correct_mesh(&m, pts, npts, (int)rings, &rep, &err)))
+    if (!s) {
+        correct_defaults(&cp, &lab);
+        if (rings > 0)
+            cp.rings = (int)rings;
+        else if (sigma > 0)
+            cp.sigma = sigma;
+    }
+    if (!s && (s = correct_mesh(&m, pts, npts, &cp, &rep, &err)))
         surf_error_prefix(&err, in_path);
     if (!s)
         s = mesh_write(out_path, &m, &err);
@@ -119,7 +139,13 @@ int main(int argc, char **argv)
         json_object_set_new(report_parameters(r), "label", json_integer(label));
         json_object_set_new(report_parameters(r), "reference",
                             json_string(ref == CORRECT_REF_FACES ? "faces" : "centres"));
-        json_object_set_new(report_parameters(r), "rings", json_integer(rings));
+        json_object_set_new(report_parameters(r), "neighbourhood",
+                            json_string(cp.rings == CORRECT_RINGS_AUTO ? "gaussian" : "rings"));
+        if (cp.rings == CORRECT_RINGS_AUTO) {
+            json_object_set_new(report_parameters(r), "sigma", json_real(cp.sigma));
+            json_object_set_new(report_parameters(r), "radius", json_real(CORRECT_TRUNCATE * cp.sigma));
+        } else
+            json_object_set_new(report_parameters(r), "rings", json_integer(cp.rings));
         json_t *sum = report_summary(r);
         json_object_set_new(sum, "vertices", json_integer((json_int_t)m.nv));
         json_object_set_new(sum, "faces", json_integer((json_int_t)m.nf));
@@ -130,6 +156,7 @@ int main(int argc, char **argv)
         json_object_set_new(sum, "vertices_moved", json_integer((json_int_t)rep.vertices_moved));
         json_object_set_new(sum, "shift_mean", json_real(rep.shift_mean));
         json_object_set_new(sum, "shift_max", json_real(rep.shift_max));
+        json_object_set_new(sum, "neighbours_mean", json_real(rep.neighbours_mean));
         s = report_write(r, report_path, &err);
         json_decref(r);
         if (s)

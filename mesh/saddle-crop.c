@@ -20,10 +20,16 @@ static void usage(void)
            "\n"
            "Keep the faces of IN whose centroid lies closer than the crop distance to the\n"
            "surface OPPOSING (exact point-to-triangle distance), or inside a box or sphere,\n"
-           "then the largest edge-connected patch of them; vertices are compacted and the\n"
+           "then the largest edge-connected patch of them, grown (distance mode) over the\n"
+           "rest of the facet that faces the same way; vertices are compacted and the\n"
            "result is an open mesh (SPEC §3 step 8).\n"
            "\n"
            "  --distance D         crop distance, mm [4]\n"
+           "  --grow-angle A       then grow the patch over the adjacent faces whose normal\n"
+           "                       is within A degrees of its mean normal (the rest of the\n"
+           "                       articular facet, up to its rim); 0: SPEC §3 step 8's\n"
+           "                       rule alone [50]\n"
+           "  --grow-distance G    grow at most G mm along the surface [2 x distance]\n"
            "  --box x0,y0,z0,x1,y1,z1\n"
            "                       keep the faces whose centroid is in this box instead (mm,\n"
            "                       the coordinates of the image the surfaces come from)\n"
@@ -41,6 +47,8 @@ int main(int argc, char **argv)
 {
     static const struct option opts[] = {{"distance", required_argument, 0, 'd'},
                                          {"box", required_argument, 0, 'b'},
+                                         {"grow-angle", required_argument, 0, 'g'},
+                                         {"grow-distance", required_argument, 0, 'G'},
                                          {"sphere", required_argument, 0, 's'},
                                          {"report", required_argument, 0, 'R'},
                                          {"help", no_argument, 0, 'h'},
@@ -56,6 +64,14 @@ int main(int argc, char **argv)
         case 'd':
             if (cli_double(optarg, &p.distance) || !(p.distance > 0))
                 return cli_usage(VERB, "--distance: expected a positive number of mm, got \"%s\"", optarg);
+            break;
+        case 'g':
+            if (cli_double(optarg, &p.grow_angle) || !(p.grow_angle >= 0 && p.grow_angle < 180))
+                return cli_usage(VERB, "--grow-angle: expected degrees in [0, 180), got \"%s\"", optarg);
+            break;
+        case 'G':
+            if (cli_double(optarg, &p.grow_distance) || !(p.grow_distance >= 0))
+                return cli_usage(VERB, "--grow-distance: expected a non-negative number of mm, got \"%s\"", optarg);
             break;
         case 'b':
             if (cli_doubles(optarg, p.box, 6))
@@ -111,6 +127,9 @@ int main(int argc, char **argv)
         if (p.mode == CROP_DISTANCE) {
             json_object_set_new(par, "mode", json_string("distance"));
             json_object_set_new(par, "distance", json_real(p.distance));
+            json_object_set_new(par, "grow_angle", json_real(p.grow_angle));
+            json_object_set_new(par, "grow_distance",
+                                json_real(p.grow_distance >= 0 ? p.grow_distance : CROP_GROW_DISTANCE * p.distance));
         } else if (p.mode == CROP_BOX) {
             json_object_set_new(par, "mode", json_string("box"));
             json_object_set_new(par, "box", jsonio_from_vector(p.box, 6));
@@ -123,6 +142,10 @@ int main(int argc, char **argv)
         json_object_set_new(sum, "faces_selected", json_integer((json_int_t)rep.selected));
         json_object_set_new(sum, "components", json_integer((json_int_t)rep.components));
         json_object_set_new(sum, "faces_dropped", json_integer((json_int_t)rep.dropped_faces));
+        if (use_opp) {
+            json_object_set_new(sum, "faces_contact", json_integer((json_int_t)rep.contact_faces));
+            json_object_set_new(sum, "faces_grown", json_integer((json_int_t)rep.grown_faces));
+        }
         json_object_set_new(sum, "faces", json_integer((json_int_t)rep.kept));
         json_object_set_new(sum, "vertices", json_integer((json_int_t)rep.vertices_kept));
         json_object_set_new(sum, "area", json_real(rep.area_kept));

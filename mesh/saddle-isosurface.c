@@ -9,7 +9,6 @@
 #include "cli.h"
 #include "isosurface.h"
 #include "mesh.h"
-#include "nifti_finite.h"
 #include "report.h"
 #include "volume.h"
 
@@ -81,7 +80,7 @@ int main(int argc, char **argv)
     sd_error err;
     sd_error_clear(&err);
     volume in;
-    if (nifti_check_finite(in_path, &err) != SD_OK || volume_read(in_path, &in, &err) != SD_OK)
+    if (volume_read(in_path, &in, &err) != SD_OK)
         return cli_fail(verb, &err);
     mesh m;
     iso_info info;

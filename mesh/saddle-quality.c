@@ -19,15 +19,23 @@ static void usage(void)
            "\n"
            "Quality measures of a triangle surface (SPEC §3 step 9): vertex and face counts,\n"
            "closed, oriented, manifold, components, genus, triangle area mean/SD (eq. 3.10),\n"
-           "edge ratio longest/shortest mean/SD, mean curvature |H| mean/SD (paraboloid fit\n"
-           "to the vertex and its 1-ring, eq. 3.13-3.18), enclosed volume, and with a label\n"
-           "volume the accuracy E = mean |D| with SD and signed mean (eq. 3.11-3.12) and\n"
-           "the label's voxel volume. The measures are the \"summary\" of the JSON report.\n"
+           "edge ratio longest/shortest mean/SD, mean curvature |H| mean/SD (eq. 3.13-3.18;\n"
+           "see --curvature), enclosed volume, and with a label volume the accuracy\n"
+           "E = mean |D| with SD and signed mean (eq. 3.11-3.12) and the label's voxel\n"
+           "volume. The measures are the \"summary\" of the JSON report.\n"
            "\n"
            "  --labels F           label volume for accuracy and voxel volume\n"
            "  --label L            the bone's label in F (required with --labels)\n"
            "  --reference faces|centres\n"
            "                       boundary voxel reference point, as saddle-correct [faces]\n"
+           "  --curvature edge|paraboloid|spec\n"
+           "                       mean curvature estimator: edge = the polyhedral surface's\n"
+           "                       own (dihedral angle x length of its edges over the vertex\n"
+           "                       area), mean/SD over the surface (area-weighted);\n"
+           "                       paraboloid = eq. 3.13-3.18 with linear terms p_e x + p_f y\n"
+           "                       and H of the tilted graph, mean/SD over the vertices;\n"
+           "                       spec = SPEC §3 step 9 as written (no linear terms,\n"
+           "                       H = p_a + p_c, mean/SD over the vertices) [edge]\n"
            "  --report F           write the JSON report to F (default: standard output)\n"
            "  --help               this text\n"
            "\n"
@@ -41,11 +49,14 @@ int main(int argc, char **argv)
                                          {"label", required_argument, 0, 'l'},
                                          {"reference", required_argument, 0, 'r'},
                                          {"report", required_argument, 0, 'R'},
+                                         {"curvature", required_argument, 0, 'c'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
     const char *labels_path = NULL, *report_path = NULL;
     long label = -1;
     correct_reference ref = CORRECT_REF_FACES;
+    quality_params qp;
+    quality_defaults(&qp);
     opterr = 0;
     int c;
     while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -64,6 +75,10 @@ int main(int argc, char **argv)
                 ref = CORRECT_REF_CENTRES;
             else
                 return cli_usage(VERB, "--reference: expected faces or centres, got \"%s\"", optarg);
+            break;
+        case 'c':
+            if (quality_curvature_parse(optarg, &qp.curvature))
+                return cli_usage(VERB, "--curvature: expected edge, paraboloid or spec, got \"%s\"", optarg);
             break;
         case 'R':
             report_path = optarg;
@@ -94,7 +109,7 @@ int main(int argc, char **argv)
         if (!s)
             s = correct_boundary_points(&lab, (int)label, ref, labels_path, &pts, &npts, &err);
     }
-    if (!s && (s = quality_compute(&m, pts, npts, &q, &err)))
+    if (!s && (s = quality_compute(&m, pts, npts, &qp, &q, &err)))
         surf_error_prefix(&err, in_path);
     if (!s) {
         if (labels_path) {
@@ -104,6 +119,7 @@ int main(int argc, char **argv)
         }
         json_t *r = report_new(VERB);
         json_object_set_new(report_inputs(r), "mesh", json_string(in_path));
+        json_object_set_new(report_parameters(r), "curvature", json_string(quality_curvature_name(qp.curvature)));
         if (labels_path) {
             json_object_set_new(report_inputs(r), "labels", json_string(labels_path));
             json_object_set_new(report_parameters(r), "label", json_integer(label));

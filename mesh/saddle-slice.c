@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "cli.h"
+#include "jsonio.h"
 #include "report.h"
 #include "slice.h"
 #include "surf_io.h"
@@ -15,7 +16,8 @@ static const char *VERB = "slice";
 
 static void usage(void)
 {
-    printf("Usage: saddle-slice --axis i|j|k --index N [options] IMAGE.nii.gz OUT.png SURFACE.ply[:COLOUR]...\n"
+    printf("Usage: saddle-slice --axis i|j|k --index N|--through X,Y,Z|--through-centroid MESH [options]\n"
+           "                    IMAGE.nii.gz OUT.png SURFACE.ply[:COLOUR]...\n"
            "\n"
            "Draw the slice index[axis] = N of IMAGE (labels as grey levels, a float volume by\n"
            "its range in the volume) and over it the intersection of each SURFACE with that\n"
@@ -23,7 +25,11 @@ static void usage(void)
            "index axis runs left to right, the second bottom to top; pixels are square in mm.\n"
            "\n"
            "  --axis A             i, j or k (plane normal in index space) [k]\n"
-           "  --index N            slice index along the axis (required)\n"
+           "  --index N            slice index along the axis\n"
+           "  --through X,Y,Z      the slice through this point (mm) instead\n"
+           "  --through-centroid M the slice through the area-weighted centroid of the\n"
+           "                       surface M (e.g. a cartilage patch) instead\n"
+           "                       (one of --index, --through, --through-centroid is required)\n"
            "  --scale S            pixels per voxel along the finer in-plane axis [4]\n"
            "  --line-width W       contour width in pixels [max(1.5, scale/2)]\n"
            "  --report F           JSON side file: picture size, segments per surface\n"
@@ -39,6 +45,8 @@ int main(int argc, char **argv)
 {
     static const struct option opts[] = {{"axis", required_argument, 0, 'a'},
                                          {"index", required_argument, 0, 'i'},
+                                         {"through", required_argument, 0, 't'},
+                                         {"through-centroid", required_argument, 0, 'T'},
                                          {"scale", required_argument, 0, 's'},
                                          {"line-width", required_argument, 0, 'w'},
                                          {"report", required_argument, 0, 'R'},
@@ -46,8 +54,9 @@ int main(int argc, char **argv)
                                          {0, 0, 0, 0}};
     static const char *cycle[] = {"red", "blue", "green", "yellow", "cyan", "magenta", "orange", "white"};
     slice_params p = {.axis = 2, .index = -1, .scale = 4, .line_width = 0};
-    const char *report_path = NULL;
+    const char *report_path = NULL, *centroid_path = NULL;
     int have_index = 0;
+    double through[3];
     opterr = 0;
     int c;
     while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -60,7 +69,16 @@ int main(int argc, char **argv)
         case 'i':
             if (cli_long(optarg, &p.index) || p.index < 0)
                 return cli_usage(VERB, "--index: expected a non-negative integer, got \"%s\"", optarg);
-            have_index = 1;
+            have_index++;
+            break;
+        case 't':
+            if (cli_doubles(optarg, through, 3))
+                return cli_usage(VERB, "--through: expected X,Y,Z in mm, got \"%s\"", optarg);
+            have_index++;
+            break;
+        case 'T':
+            centroid_path = optarg;
+            have_index++;
             break;
         case 's':
             if (cli_double(optarg, &p.scale) || !(p.scale > 0) || p.scale > 64)
@@ -80,8 +98,9 @@ int main(int argc, char **argv)
             return cli_usage(VERB, "unknown or incomplete option \"%s\"", argv[optind - 1]);
         }
     }
-    if (!have_index)
-        return cli_usage(VERB, "--index is required");
+    if (have_index != 1)
+        return cli_usage(VERB, "exactly one of --index, --through, --through-centroid is required");
+    int by_point = p.index < 0;
     if (argc - optind < 2)
         return cli_usage(VERB, "expected IMAGE.nii.gz OUT.png SURFACE.ply[:COLOUR]...");
     const char *img_path = argv[optind], *out_path = argv[optind + 1];
@@ -120,6 +139,15 @@ int main(int argc, char **argv)
     unsigned char *rgb = NULL;
     slice_report rep;
     sd_status s = rc ? SD_EUSAGE : volume_read(img_path, &img, &err);
+    if (!s && centroid_path) {
+        mesh cm = {0};
+        s = surf_read_mesh(centroid_path, &cm, &err);
+        if (!s && (s = slice_surface_centroid(&cm, through, &err)))
+            surf_error_prefix(&err, centroid_path);
+        mesh_free(&cm);
+    }
+    if (!s && by_point && (s = slice_index_through(&img, p.axis, through, &p.index, &err)))
+        surf_error_prefix(&err, img_path);
     for (size_t k = 0; k < ns && !s; k++) {
         s = surf_read_mesh(paths[k], &meshes[k], &err);
         surf[k].m = &meshes[k];
@@ -137,6 +165,10 @@ int main(int argc, char **argv)
         json_object_set_new(report_inputs(r), "surfaces", arr);
         json_object_set_new(report_parameters(r), "axis", json_sprintf("%c", "ijk"[p.axis]));
         json_object_set_new(report_parameters(r), "index", json_integer(p.index));
+        if (by_point)
+            json_object_set_new(report_parameters(r), "through", jsonio_from_vector(through, 3));
+        if (centroid_path)
+            json_object_set_new(report_inputs(r), "through_centroid", json_string(centroid_path));
         json_object_set_new(report_parameters(r), "scale", json_real(p.scale));
         json_t *sum = report_summary(r);
         json_object_set_new(sum, "width", json_integer((json_int_t)rep.width));

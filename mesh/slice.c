@@ -41,6 +41,42 @@ static double voxel_size(const volume *v, int a)
     return sqrt(A[a] * A[a] + A[4 + a] * A[4 + a] + A[8 + a] * A[8 + a]);
 }
 
+sd_status slice_index_through(const volume *img, int axis, const double p[3], long *index, sd_error *err)
+{
+    if (axis < 0 || axis > 2)
+        return sd_fail(err, SD_EUSAGE, "slice: axis must be 0, 1 or 2");
+    double inv[12];
+    if (affine_inverse(img->affine, inv))
+        return sd_fail(err, SD_EDATA, "slice: the image affine is singular");
+    double q = inv[4 * axis] * p[0] + inv[4 * axis + 1] * p[1] + inv[4 * axis + 2] * p[2] + inv[4 * axis + 3];
+    double r = floor(q + 0.5);
+    if (!isfinite(q) || r < 0 || r > (double)(img->dim[axis] - 1))
+        return sd_fail(err, SD_EDATA, "slice: the point (%g, %g, %g) mm lies outside the image along axis %c (index %.1f, "
+                       "image 0..%zu)", p[0], p[1], p[2], "ijk"[axis], q, img->dim[axis] - 1);
+    *index = (long)r;
+    return SD_OK;
+}
+
+sd_status slice_surface_centroid(const mesh *m, double c[3], sd_error *err)
+{
+    double acc[3] = {0, 0, 0}, area = 0;
+    for (size_t t = 0; t < m->nf; t++) {
+        const double *a = m->v + 3 * (size_t)m->f[3 * t], *b = m->v + 3 * (size_t)m->f[3 * t + 1],
+                     *d = m->v + 3 * (size_t)m->f[3 * t + 2];
+        double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, ad[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+        double n[3] = {ab[1] * ad[2] - ab[2] * ad[1], ab[2] * ad[0] - ab[0] * ad[2], ab[0] * ad[1] - ab[1] * ad[0]};
+        double A = 0.5 * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        for (int k = 0; k < 3; k++)
+            acc[k] += A * (a[k] + b[k] + d[k]) / 3;
+        area += A;
+    }
+    if (!(area > 0))
+        return sd_fail(err, SD_EDATA, "slice: the surface has no area (no centroid)");
+    for (int k = 0; k < 3; k++)
+        c[k] = acc[k] / area;
+    return SD_OK;
+}
+
 sd_status slice_intersect(const volume *img, const mesh *m, int axis, double index, double **seg, size_t *nseg,
                           sd_error *err)
 {

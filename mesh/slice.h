@@ -54,6 +54,15 @@ sd_status slice_render(const volume *img, const slice_params *p, const slice_sur
 /* Write 8-bit RGB PNG atomically (deterministic bytes: no time chunk). */
 sd_status slice_write_png(const char *path, const unsigned char *rgb, size_t width, size_t height, sd_error *err);
 
+/* The slice index along `axis` whose plane passes nearest to the point p
+ * (mm): p through the inverse affine, rounded. SD_EDATA if that index lies
+ * outside the image. */
+sd_status slice_index_through(const volume *img, int axis, const double p[3], long *index, sd_error *err);
+
+/* Area-weighted centroid of a surface's triangles (mm); SD_EDATA if the
+ * surface has no area. */
+sd_status slice_surface_centroid(const mesh *m, double c[3], sd_error *err);
+
 /* Colour: a name (red, blue, green, yellow, cyan, magenta, orange, white,
  * black) or #rrggbb. Returns 0 on success. */
 int slice_parse_colour(const char *s, unsigned char rgb[3]);

@@ -55,7 +55,7 @@ subject_results = $(OUT)/$(1)/volumes/reference.json $(OUT)/$(1)/volumes/detail.
   $(foreach b,$(reference_bones),$(OUT)/$(1)/surfaces/reference/$(b).quality.json) \
   $(foreach b,$(detail_bones),$(OUT)/$(1)/surfaces/detail/$(b).quality.json \
                               $(OUT)/$(1)/surfaces/detail/$(b)-cartilage.quality.json) \
-  $(OUT)/$(1)/frames.json
+  $(OUT)/$(1)/surfaces/detail/slice.png $(OUT)/$(1)/frames.json
 
 .PHONY: all samples results status
 
@@ -129,16 +129,16 @@ $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/volumes/detail.json: $(SUBJECTS)/%/detai
 # Bone surface of one image (SPEC §3 steps 1-6, 9): $(call bone_surface,IMAGE,BONE)
 define bone_surface
 $(OUT)/%/surfaces/$(1)/$(2)-smooth.nii.gz: $(OUT)/%/volumes/$(1).nii.gz $(OUT)/%/params/smooth-$(1).args $(BIN)/saddle-smooth
-	$$(call stage,$(1)-$(2)-smooth,$(BIN)/saddle-smooth --label $(label_$(2)) $(call args,smooth-$(1)) --report $$(@:.nii.gz=.json) $$< $$@)
+	$$(call stage,$(1)-$(2)-smooth,$(BIN)/saddle-smooth --label $(label_$(2)) $$(call args,smooth-$(1)) --report $$(@:.nii.gz=.json) $$< $$@)
 
 $(OUT)/%/surfaces/$(1)/$(2)-raw.ply: $(OUT)/%/surfaces/$(1)/$(2)-smooth.nii.gz $(BIN)/saddle-isosurface
 	$$(call stage,$(1)-$(2)-isosurface,$(BIN)/saddle-isosurface --level 0.5 --report $$(@:.ply=.json) $$< $$@)
 
 $(OUT)/%/surfaces/$(1)/$(2)-corrected.ply: $(OUT)/%/surfaces/$(1)/$(2)-raw.ply $(OUT)/%/volumes/$(1).nii.gz $(OUT)/%/params/correct.args $(BIN)/saddle-correct
-	$$(call stage,$(1)-$(2)-correct,$(BIN)/saddle-correct --label $(label_$(2)) $(call args,correct) --report $$(@:.ply=.json) $(OUT)/$$*/volumes/$(1).nii.gz $$< $$@)
+	$$(call stage,$(1)-$(2)-correct,$(BIN)/saddle-correct --label $(label_$(2)) $$(call args,correct) --report $$(@:.ply=.json) $(OUT)/$$*/volumes/$(1).nii.gz $$< $$@)
 
 $(OUT)/%/surfaces/$(1)/$(2).ply: $(OUT)/%/surfaces/$(1)/$(2)-corrected.ply $(OUT)/%/params/laplace-$(1).args $(BIN)/saddle-laplace
-	$$(call stage,$(1)-$(2)-laplace,$(BIN)/saddle-laplace $(call args,laplace-$(1)) --report $$(@:.ply=.laplace.json) $$< $$@)
+	$$(call stage,$(1)-$(2)-laplace,$(BIN)/saddle-laplace $$(call args,laplace-$(1)) --report $$(@:.ply=.laplace.json) $$< $$@)
 
 $(OUT)/%/surfaces/$(1)/$(2).quality.json: $(OUT)/%/surfaces/$(1)/$(2).ply $(OUT)/%/volumes/$(1).nii.gz $(BIN)/saddle-quality
 	$$(call stage,$(1)-$(2)-quality,$(BIN)/saddle-quality --labels $(OUT)/$$*/volumes/$(1).nii.gz --label $(label_$(2)) --report $$@ $$<)
@@ -149,15 +149,22 @@ $(foreach b,$(detail_bones),$(eval $(call bone_surface,detail,$(b))))
 # Cartilage of a detail bone (SPEC §3 steps 7-8): $(call cartilage,BONE)
 define cartilage
 $(OUT)/%/surfaces/detail/$(1)-cartilage-full.ply: $(OUT)/%/surfaces/detail/$(1).ply $(OUT)/%/params/dilate.args $(BIN)/saddle-dilate
-	$$(call stage,detail-$(1)-dilate,$(BIN)/saddle-dilate $(call args,dilate) --smooth-iterations 1 --report $$(@:.ply=.json) $$< $$@)
+	$$(call stage,detail-$(1)-dilate,$(BIN)/saddle-dilate $$(call args,dilate) --smooth-iterations 1 --report $$(@:.ply=.json) $$< $$@)
 
 $(OUT)/%/surfaces/detail/$(1)-cartilage.ply: $(OUT)/%/surfaces/detail/$(1)-cartilage-full.ply $(OUT)/%/surfaces/detail/$(opposing_$(1)).ply $(OUT)/%/params/crop.args $(BIN)/saddle-crop
-	$$(call stage,detail-$(1)-crop,$(BIN)/saddle-crop $(call args,crop) --report $$(@:.ply=.crop.json) $$< $(OUT)/$$*/surfaces/detail/$(opposing_$(1)).ply $$@)
+	$$(call stage,detail-$(1)-crop,$(BIN)/saddle-crop $$(call args,crop) --report $$(@:.ply=.crop.json) $$< $(OUT)/$$*/surfaces/detail/$(opposing_$(1)).ply $$@)
 
 $(OUT)/%/surfaces/detail/$(1)-cartilage.quality.json: $(OUT)/%/surfaces/detail/$(1)-cartilage.ply $(BIN)/saddle-quality
 	$$(call stage,detail-$(1)-cartilage-quality,$(BIN)/saddle-quality --report $$@ $$<)
 endef
 $(foreach b,$(detail_bones),$(eval $(call cartilage,$(b))))
+
+# A slice of the detail image through the TZ cartilage with the bone (red) and
+# cartilage (blue) contours, for checking the dilation (thesis Fig. 3.12).
+detail_surfaces = $(foreach b,$(detail_bones),$(OUT)/%/surfaces/detail/$(b).ply) $(foreach b,$(detail_bones),$(OUT)/%/surfaces/detail/$(b)-cartilage.ply)
+$(OUT)/%/surfaces/detail/slice.png: $(OUT)/%/volumes/detail.nii.gz $(detail_surfaces) $(BIN)/saddle-slice
+	$(call stage,detail-slice,$(BIN)/saddle-slice --axis i --through-centroid $(OUT)/$*/surfaces/detail/tz-cartilage.ply --report $(OUT)/$*/surfaces/detail/slice.json $< $@ \
+	  $(foreach b,$(detail_bones),$(OUT)/$*/surfaces/detail/$(b).ply:red $(OUT)/$*/surfaces/detail/$(b)-cartilage.ply:blue))
 
 # Bone frames (SPEC §4) on the reference surfaces: PCA frames of MC1-MC3, the
 # paraboloid frame of TZ on its articular patch.

@@ -35,9 +35,10 @@ static inline size_t volume_index(const volume *v, size_t i, size_t j, size_t k)
  * (scl_slope/inter applied). The affine comes from sform if sform_code > 0,
  * else qform if qform_code > 0, else pixdim only (SPEC §2). Every failure is
  * SD_EDATA with "<path>: <what>": missing, truncated, zero or absurd
- * dimensions, unsupported datatype, corrupt gzip, non-finite affine.
- * (An I/O error other than a missing file is SD_EFAIL. libnifti's reader
- * sets non-finite float voxels to 0.) */
+ * dimensions, unsupported datatype, corrupt gzip, non-finite affine, and a
+ * non-finite voxel (NaN or infinity in float data: "<path>: non-finite value
+ * (nan) at voxel (i, j, k)", the first in file order). An I/O error other
+ * than a missing file is SD_EFAIL. */
 sd_status volume_read(const char *path, volume *v, sd_error *err);
 
 /* Validate a NIfTI-1 or NIfTI-2 header held in memory (either byte order):

@@ -2,9 +2,11 @@
  *
  * Reading validates the header ourselves first (volume_parse_header, the
  * same code the fuzz target drives), so that libnifti only ever sees a
- * header we accept, then lets libnifti read the data and cross-checks what
- * it made of the header. libnifti's own messages are silenced (debug level
- * 0); every failure becomes one line "<path>: <what>". */
+ * header we accept, then lets libnifti read the header too and cross-checks
+ * what it made of it. The image data are read here, once (libnifti's loader
+ * would turn NaN and infinity in float data into 0 without a word, and a
+ * non-finite voxel must be an error). libnifti's own messages are silenced
+ * (debug level 0); every failure becomes one line "<path>: <what>". */
 #include "volume.h"
 
 #include <errno.h>
@@ -393,6 +395,12 @@ static sd_status convert_data(const nii_header *h, const nii_layout *lay, const 
         }
         for (size_t i = 0; i < n; i++) {
             double x = sample(raw, h->datatype, i);
+            if (!isfinite(x)) {
+                size_t ijk[3];
+                voxel_ijk(lay, i, ijk);
+                return sd_fail(err, SD_EDATA, "%s: non-finite value (%s) at voxel (%zu, %zu, %zu)", path,
+                               isnan(x) ? "nan" : "inf", ijk[0], ijk[1], ijk[2]);
+            }
             if (h->datatype == DT_INT64)     /* exact range check before rounding to double */
                 x = ((const int64_t *)raw)[i] > 65535 ? 65536.0 : x;
             else if (h->datatype == DT_UINT64)
@@ -413,12 +421,16 @@ static sd_status convert_data(const nii_header *h, const nii_layout *lay, const 
     }
     float *o = v->data;
     for (size_t i = 0; i < n; i++) {
-        double x = sample(raw, h->datatype, i) * slope + inter;
+        double x0 = sample(raw, h->datatype, i), x = x0 * slope + inter;
         if (!isfinite(x) || fabs(x) > FLT_MAX) {
             size_t ijk[3];
             voxel_ijk(lay, i, ijk);
+            if (!isfinite(x0))
+                return sd_fail(err, SD_EDATA, "%s: non-finite value (%s) at voxel (%zu, %zu, %zu)", path,
+                               isnan(x0) ? "nan" : "inf", ijk[0], ijk[1], ijk[2]);
             return sd_fail(err, SD_EDATA, "%s: %s value %g at voxel (%zu, %zu, %zu)", path,
-                           isfinite(x) ? "out-of-range (for float32)" : "non-finite", x, ijk[0], ijk[1], ijk[2]);
+                           isfinite(x) ? "out-of-range (for float32)" : "non-finite (after scl_slope/inter)", x, ijk[0],
+                           ijk[1], ijk[2]);
         }
         o[i] = (float)x;
     }
@@ -461,6 +473,71 @@ static sd_status read_head(const char *path, int gz, unsigned char *buf, size_t 
         return sd_fail(err, SD_EFAIL, "%s: read error", path);
     *got = n;
     return SD_OK;
+}
+
+/* Read nbytes of image data at offset (of the decompressed stream if gz).
+ * The data are read here rather than by libnifti's nifti_image_load, which
+ * silently replaces NaN and infinity in float data by 0: a non-finite voxel
+ * must be an error (convert_data). */
+static sd_status read_data(const char *path, int gz, int64_t offset, void *buf, size_t nbytes, sd_error *err)
+{
+    unsigned char *p = buf;
+    size_t done = 0;
+    if (gz) {
+        gzFile g = gzopen(path, "rb");
+        if (!g)
+            return sd_fail(err, SD_EFAIL, "%s: cannot open: %s", path, strerror(errno));
+        int ok = gzseek(g, (z_off_t)offset, SEEK_SET) == (z_off_t)offset;
+        while (ok && done < nbytes) {
+            size_t want = nbytes - done > (1u << 30) ? (1u << 30) : nbytes - done;
+            int n = gzread(g, p + done, (unsigned)want);
+            if (n <= 0)
+                break;
+            done += (size_t)n;
+        }
+        /* read on to the end so that zlib checks the stream's CRC and length */
+        int tail_ok = 1;
+        if (done == nbytes) {
+            unsigned char rest[4096];
+            int n;
+            while ((n = gzread(g, rest, sizeof rest)) > 0)
+                ;
+            int zerr = Z_OK;
+            gzerror(g, &zerr);
+            tail_ok = n == 0 && (zerr == Z_OK || zerr == Z_STREAM_END);
+        }
+        gzclose(g);
+        if (done < nbytes || !tail_ok)
+            return sd_fail(err, SD_EDATA, "%s: truncated or corrupt compressed image data (%lld bytes expected)", path,
+                           (long long)nbytes);
+        return SD_OK;
+    }
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return sd_fail(err, SD_EFAIL, "%s: cannot open: %s", path, strerror(errno));
+    if (fseeko(f, (off_t)offset, SEEK_SET) == 0)
+        done = fread(p, 1, nbytes, f);
+    int bad = ferror(f);
+    fclose(f);
+    if (bad)
+        return sd_fail(err, SD_EFAIL, "%s: read error", path);
+    if (done < nbytes)
+        return sd_fail(err, SD_EDATA, "%s: truncated image data (%lld bytes expected)", path, (long long)nbytes);
+    return SD_OK;
+}
+
+/* Byte-swap n values of `size` bytes in place. */
+static void swap_data(void *data, size_t n, size_t size)
+{
+    unsigned char *p = data;
+    if (size < 2)
+        return;
+    for (size_t i = 0; i < n; i++, p += size)
+        for (size_t a = 0, b = size - 1; a < b; a++, b--) {
+            unsigned char t = p[a];
+            p[a] = p[b];
+            p[b] = t;
+        }
 }
 
 sd_status volume_read(const char *path, volume *v, sd_error *err)
@@ -523,23 +600,27 @@ sd_status volume_read(const char *path, volume *v, sd_error *err)
         nifti_image_free(nim);
         return sd_fail(err, SD_EDATA, "%s: inconsistent header (libnifti reads it differently)", path);
     }
-    if (nifti_image_load(nim) < 0 || !nim->data) {
-        nifti_image_free(nim);
-        if (gz)
-            return sd_fail(err, SD_EDATA, "%s: truncated or corrupt compressed image data (%lld bytes expected)",
-                           path, (long long)(lay.nvox * lay.nbyper));
-        return sd_fail(err, SD_EDATA, "%s: truncated image data (%lld bytes expected)", path,
-                       (long long)(lay.nvox * lay.nbyper));
+    nifti_image_free(nim);
+    size_t nbytes = (size_t)lay.nvox * (size_t)lay.nbyper;
+    void *raw = malloc(nbytes ? nbytes : 1);
+    if (!raw)
+        return sd_fail(err, SD_EFAIL, "%s: out of memory", path);
+    s = read_data(path, gz, lay.offset, raw, nbytes, err);
+    if (s) {
+        free(raw);
+        return s;
     }
+    if (h.swapped)
+        swap_data(raw, (size_t)lay.nvox, (size_t)lay.nbyper);
     s = volume_create(v, lay.dim, lay.type, lay.affine, err);
     if (s) {
-        nifti_image_free(nim);
+        free(raw);
         if (s != SD_EFAIL)
             return s;
         return sd_fail(err, SD_EFAIL, "%s: out of memory", path);
     }
-    s = convert_data(&h, &lay, nim->data, path, v, err);
-    nifti_image_free(nim);
+    s = convert_data(&h, &lay, raw, path, v, err);
+    free(raw);
     if (s)
         volume_free(v);
     return s;

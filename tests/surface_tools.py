@@ -168,3 +168,34 @@ def accuracy(v, f, pts):
     _, near = cKDTree(v).query(pts)
     D = np.einsum("ij,ij->i", v[near] - pts, vn[near])
     return D, near
+
+
+def edge_mean_curvature(v, f):
+    """Mean curvature of a closed, outward-oriented triangle mesh from its
+    edges, written independently of quality.c: edge e with signed dihedral
+    angle theta_e (> 0 convex) carries theta_e |e| / 2, half to each end;
+    H_i = sum theta_e |e| / (4 A_i) with A_i a third of the area of the faces
+    at v_i, negative where convex. Returns (H, A)."""
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    area = 0.5 * np.linalg.norm(fn, axis=1)
+    fn = fn / (2 * area)[:, None]
+    va = np.zeros(len(v))
+    for k in range(3):
+        np.add.at(va, f[:, k], area / 3)
+    # directed edges u -> w of each face; the twin of u -> w is w -> u
+    u = f.reshape(-1)
+    w = f[:, [1, 2, 0]].reshape(-1)
+    face = np.repeat(np.arange(len(f)), 3)
+    key = {(a, b): t for a, b, t in zip(u.tolist(), w.tolist(), face.tolist())}
+    H = np.zeros(len(v))
+    for (a, b), t1 in key.items():
+        if a > b:
+            continue
+        t2 = key[(b, a)]
+        e = v[b] - v[a]
+        ln = np.linalg.norm(e)
+        s = np.dot(np.cross(fn[t1], fn[t2]), e / ln)
+        th = np.arctan2(s, np.dot(fn[t1], fn[t2]))
+        H[a] += th * ln / 4
+        H[b] += th * ln / 4
+    return -H / va, va

@@ -171,18 +171,26 @@ def main():
     d[1, 2, 3] = 1.5
     write_nifti1(j("fraction.nii.gz"), d)
     expect_fail("non-integral-label", j("fraction.nii.gz"), what="(1, 2, 3)")
-    # NaN in float data: libnifti's reader sets non-finite floats to 0, so
-    # such a voxel is background (documented behaviour, not an error)
-    d[1, 2, 3] = np.nan
+    # NaN or infinity in float data: an error naming the first such voxel
+    # (issue 3 acceptance 8; libnifti's loader would have read it as 0)
+    d[1, 2, 3] = 1.0
     d[2, 2, 2] = np.nan          # inside the TZ block
+    d[4, 4, 4] = np.nan
     write_nifti1(j("nan.nii.gz"), d)
-    outdir = j("out-nan")
-    os.makedirs(outdir)
-    p = subprocess.run([INGEST, j("nan.nii.gz"), os.path.join(outdir, "o.nii")], capture_output=True, text=True)
-    check(p.returncode == 0, "NaN voxels read as 0: " + p.stderr)
-    if p.returncode == 0:
-        o = np.asanyarray(nib.load(os.path.join(outdir, "o.nii")).dataobj)
-        check(o[3, 3, 3] == 0 and o[2, 3, 4] == 0 and o[4, 4, 4] == 1, "NaN voxels are background")
+    expect_fail("nan-voxel", j("nan.nii.gz"), what="non-finite value (nan) at voxel (2, 2, 2)")
+    d[2, 2, 2] = 1.0
+    d[4, 4, 4] = 1.0
+    d[3, 0, 0] = -np.inf
+    write_nifti1(j("inf.nii"), d)
+    expect_fail("inf-voxel", j("inf.nii"), what="non-finite value (inf) at voxel (3, 0, 0)")
+    # the same for big-endian float64 data (byte-swapped on reading)
+    d[3, 0, 0] = 0.0
+    d64 = d.astype(">f8")
+    d64[5, 4, 3] = np.nan
+    big = nib.Nifti1Image(d64, good_volume()[1], header=nib.Nifti1Header(endianness=">"))
+    big.to_filename(j("nan-be.nii.gz"))
+    check(struct.unpack(">i", gzip.open(j("nan-be.nii.gz")).read(4))[0] == 348, "nan-be.nii.gz is big-endian")
+    expect_fail("nan-voxel-big-endian", j("nan-be.nii.gz"), what="non-finite value (nan) at voxel (5, 4, 3)")
     d, a = good_volume(np.int32)
     d[4, 4, 4] = 70000
     write_nifti1(j("big-label.nii.gz"), d)

@@ -524,6 +524,9 @@ static void test_crop(void)
     crop_params p;
     crop_defaults(&p);
     CHECK_NEAR(p.distance, 4, 0);
+    CHECK_NEAR(p.grow_angle, 50, 0);
+    /* SPEC §3 step 8's rule alone */
+    p.grow_angle = 0;
     crop_report rep;
     must(crop_mesh(&sph, &opp, &p, &out, &rep, &e), &e);
     /* expected: faces with centroid z > 7 (distance to the top sheet < 4) */
@@ -552,6 +555,33 @@ static void test_crop(void)
         zmin = fmin(zmin, out.v[3 * i + 2]);
     CHECK(zmin > 6);
     mesh_free(&out);
+
+    /* with the default growth: the cap z > 7 plus the faces whose normal is
+     * within 50 degrees of its mean normal (+z), all within 0.8 mm of it */
+    crop_defaults(&p);
+    must(crop_mesh(&sph, &opp, &p, &out, &rep, &e), &e);
+    size_t want_grow = 0;
+    for (size_t t = 0; t < sph.nf; t++) {
+        const double *a = sph.v + 3 * sph.f[3 * t], *b = sph.v + 3 * sph.f[3 * t + 1], *c = sph.v + 3 * sph.f[3 * t + 2];
+        double ab[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, ac[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+        double n[3] = {ab[1] * ac[2] - ab[2] * ac[1], ab[2] * ac[0] - ab[0] * ac[2], ab[0] * ac[1] - ab[1] * ac[0]};
+        double ln = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]), cz = (a[2] + b[2] + c[2]) / 3;
+        want_grow += cz > 7 || n[2] / ln >= cos(50 * acos(-1.0) / 180);
+    }
+    printf("crop with growth: %zu contact faces, %zu grown, %zu kept (expected %zu)\n", rep.contact_faces,
+           rep.grown_faces, rep.kept, want_grow);
+    CHECK(rep.contact_faces == want && rep.kept == want_grow && rep.grown_faces == want_grow - want);
+    must(mesh_topology_check(&out, &t, &e), &e);
+    CHECK(t.components == 1 && !t.closed && t.manifold);
+    mesh_free(&out);
+    /* growth limited to 0 mm along the surface: the contact zone alone */
+    p.grow_distance = 0;
+    must(crop_mesh(&sph, &opp, &p, &out, &rep, &e), &e);
+    CHECK(rep.kept == want && rep.grown_faces == 0);
+    mesh_free(&out);
+    p.grow_angle = 180;
+    CHECK(crop_mesh(&sph, &opp, &p, &out, &rep, &e) == SD_EUSAGE);
+    crop_defaults(&p);
 
     /* sphere region: the same cap by centroid inside a ball round the pole */
     p.mode = CROP_SPHERE;
@@ -591,10 +621,9 @@ static void test_quality_hand(void)
     mesh m;
     quality_report q;
     /* octahedron, circumradius 1: 8 equilateral faces of edge sqrt 2, area
-     * sqrt(3)/2 each; volume 4/3; |H| = 2 at every vertex (the paraboloid
-     * through the vertex and its ring: z = -1 at rho = 1, H = 2 z / rho^2) */
+     * sqrt(3)/2 each; volume 4/3 */
     make_octahedron(&m, 1);
-    must(quality_compute(&m, NULL, 0, &q, &e), &e);
+    must(quality_compute(&m, NULL, 0, NULL, &q, &e), &e);
     CHECK(q.vertices == 6 && q.faces == 8);
     CHECK(q.topo.closed && q.topo.manifold && q.topo.oriented && q.topo.genus == 0);
     CHECK_NEAR(q.area_mean, sqrt(3.0) / 2, 1e-14);
@@ -602,25 +631,50 @@ static void test_quality_hand(void)
     CHECK_NEAR(q.area_total, 4 * sqrt(3.0), 1e-13);
     CHECK_NEAR(q.edge_ratio_mean, 1, 1e-14);
     CHECK_NEAR(q.edge_ratio_sd, 0, 1e-14);
-    CHECK_NEAR(q.curvature_mean, 2, 1e-12);
+    /* default (edge) estimator: every edge bends by acos(1/3) over length
+     * sqrt 2, four edges per vertex, vertex area 2 / sqrt 3:
+     * H = 4 acos(1/3) sqrt 2 / (4 * 2 / sqrt 3) = acos(1/3) sqrt(6) / 2 */
+    CHECK(q.curvature_estimator == QUALITY_CURVATURE_EDGE);
+    CHECK_NEAR(q.curvature_mean, acos(1.0 / 3) * sqrt(6.0) / 2, 1e-12);
     CHECK_NEAR(q.curvature_sd, 0, 1e-12);
     CHECK_NEAR(q.topo.volume, 4.0 / 3, 1e-14);
+    CHECK(q.curvature_vertices == 6);
+    /* both paraboloid fits through the vertex and its ring: z = -1 at
+     * rho = 1, |H| = 2 (the ring is symmetric, so no tilt) */
+    quality_params qp = {.curvature = QUALITY_CURVATURE_SPEC};
+    must(quality_compute(&m, NULL, 0, &qp, &q, &e), &e);
+    CHECK_NEAR(q.curvature_mean, 2, 1e-12);
+    CHECK_NEAR(q.curvature_sd, 0, 1e-12);
+    qp.curvature = QUALITY_CURVATURE_PARABOLOID;
+    must(quality_compute(&m, NULL, 0, &qp, &q, &e), &e);
+    CHECK_NEAR(q.curvature_mean, 2, 1e-12);
+    CHECK_NEAR(q.curvature_sd, 0, 1e-12);
     CHECK(q.curvature_vertices == 6);
     mesh_free(&m);
 
     /* icosahedron of circumradius R: edge a = 4R / sqrt(10 + 2 sqrt 5),
-     * area sqrt(3)/4 a^2, volume 5/12 (3 + sqrt 5) a^3, and the ring of
-     * each vertex at cos(theta) = 1/sqrt 5 gives |H| = 2 / (R (1 + 1/sqrt 5)) */
+     * area sqrt(3)/4 a^2, volume 5/12 (3 + sqrt 5) a^3 */
     double R = 2.5;
     make_icosahedron(&m, R);
-    must(quality_compute(&m, NULL, 0, &q, &e), &e);
+    must(quality_compute(&m, NULL, 0, NULL, &q, &e), &e);
     double a = 4 * R / sqrt(10 + 2 * sqrt(5.0));
     CHECK(q.vertices == 12 && q.faces == 20 && q.topo.genus == 0);
     CHECK_NEAR(q.area_mean, sqrt(3.0) / 4 * a * a, 1e-13);
     CHECK_NEAR(q.edge_ratio_mean, 1, 1e-13);
     CHECK_NEAR(q.topo.volume, 5.0 / 12 * (3 + sqrt(5.0)) * a * a * a, 1e-12);
+    /* edge estimator: five edges of length a bending by acos(sqrt(5) / 3),
+     * vertex area 5 sqrt(3) a^2 / 12: H = sqrt(3) acos(sqrt(5) / 3) / a */
+    CHECK_NEAR(q.curvature_mean, sqrt(3.0) * acos(sqrt(5.0) / 3) / a, 1e-12);
+    CHECK_NEAR(q.curvature_sd, 0, 1e-12);
+    /* paraboloid fits: the ring at cos(theta) = 1/sqrt 5 gives
+     * |H| = 2 / (R (1 + 1/sqrt 5)) */
+    qp.curvature = QUALITY_CURVATURE_SPEC;
+    must(quality_compute(&m, NULL, 0, &qp, &q, &e), &e);
     CHECK_NEAR(q.curvature_mean, 2 / (R * (1 + 1 / sqrt(5.0))), 1e-12);
     CHECK_NEAR(q.curvature_sd, 0, 1e-12);
+    qp.curvature = QUALITY_CURVATURE_PARABOLOID;
+    must(quality_compute(&m, NULL, 0, &qp, &q, &e), &e);
+    CHECK_NEAR(q.curvature_mean, 2 / (R * (1 + 1 / sqrt(5.0))), 1e-12);
     mesh_free(&m);
 
     /* a right isosceles triangle pair (open square): edge ratio sqrt 2 */
@@ -629,10 +683,11 @@ static void test_quality_hand(void)
     const uint32_t f[6] = {0, 1, 2, 0, 2, 3};
     memcpy(m.v, v, sizeof v);
     memcpy(m.f, f, sizeof f);
-    must(quality_compute(&m, NULL, 0, &q, &e), &e);
+    must(quality_compute(&m, NULL, 0, NULL, &q, &e), &e);
     CHECK_NEAR(q.edge_ratio_mean, sqrt(2.0), 1e-14);
     CHECK_NEAR(q.area_mean, 2, 1e-14);
     CHECK(!q.topo.closed && q.topo.boundary_edges == 4);
+    CHECK(q.curvature_vertices == 0 && q.curvature_skipped == 4);     /* all on the boundary */
     json_t *j = quality_to_json(&q);
     CHECK(json_is_null(json_object_get(j, "genus")));
     CHECK(json_is_false(json_object_get(j, "closed")));
@@ -646,30 +701,68 @@ static void test_quality_hand(void)
     mesh_free(&m);
 }
 
+/* Move every vertex of a sphere mesh (centre 0) along the sphere by up to
+ * amp (a random tangential step, then back onto the radius): an irregular
+ * triangulation of an exact sphere, whose eq. 3.4 normals tilt. */
+static void tangential_jitter(mesh *m, double amp)
+{
+    for (size_t i = 0; i < m->nv; i++) {
+        double *p = m->v + 3 * i, len = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+        double d[3] = {amp * (2 * urand() - 1), amp * (2 * urand() - 1), amp * (2 * urand() - 1)};
+        double dn = (d[0] * p[0] + d[1] * p[1] + d[2] * p[2]) / len;
+        double q[3], lq = 0;
+        for (int a = 0; a < 3; a++) {
+            q[a] = p[a] + d[a] - dn * p[a] / len;
+            lq += q[a] * q[a];
+        }
+        lq = sqrt(lq);
+        for (int a = 0; a < 3; a++)
+            p[a] = q[a] * len / lq;
+    }
+}
+
 static void test_sphere_curvature(void)
 {
     sd_error e;
     mesh m;
     quality_report q;
-    /* exact icosphere: |H| -> 1/r */
+    quality_params qp[3] = {{QUALITY_CURVATURE_EDGE}, {QUALITY_CURVATURE_PARABOLOID}, {QUALITY_CURVATURE_SPEC}};
+    /* exact icosphere: |H| -> 1/r with every estimator */
     make_icosphere(&m, 10, 4);
-    must(quality_compute(&m, NULL, 0, &q, &e), &e);
-    printf("icosphere r = 10 (%zu vertices): curvature mean %.5f sd %.5f (1/r = 0.1)\n", m.nv, q.curvature_mean,
-           q.curvature_sd);
-    CHECK(fabs(q.curvature_mean - 0.1) < 0.005);
+    for (int k = 0; k < 3; k++) {
+        must(quality_compute(&m, NULL, 0, &qp[k], &q, &e), &e);
+        printf("icosphere r = 10 (%zu vertices), %s: curvature mean %.5f sd %.5f (1/r = 0.1)\n", m.nv,
+               quality_curvature_name(qp[k].curvature), q.curvature_mean, q.curvature_sd);
+        CHECK(fabs(q.curvature_mean - 0.1) < 0.005);
+    }
+    /* the same sphere irregularly triangulated (vertices slid along it):
+     * the SPEC fit turns the tilted eq. 3.4 normals into curvature, the
+     * paraboloid with linear terms and the edge estimator do not */
+    tangential_jitter(&m, 0.25);
+    double jit[3];
+    for (int k = 0; k < 3; k++) {
+        must(quality_compute(&m, NULL, 0, &qp[k], &q, &e), &e);
+        jit[k] = q.curvature_mean * 10;
+    }
+    printf("tangentially jittered icosphere: mean |H| r: edge %.4f, paraboloid %.4f, spec %.4f\n", jit[0], jit[1],
+           jit[2]);
+    CHECK(fabs(jit[0] - 1) < 0.02 && fabs(jit[1] - 1) < 0.02);
+    CHECK(fabs(jit[2] - 1) > fabs(jit[1] - 1));
+    mesh_free(&m);
     /* noisy sphere, then smoothed: within 5 % of 1/r of the smoothed sphere */
+    make_icosphere(&m, 10, 4);
     radial_noise(&m, 0.15);
-    must(quality_compute(&m, NULL, 0, &q, &e), &e);
+    must(quality_compute(&m, NULL, 0, NULL, &q, &e), &e);
     double noisy = q.curvature_mean;
     laplace_params p;
     laplace_defaults(&p, LAPLACE_TAUBIN);
     p.iterations = 10;
     must(laplace_smooth(&m, NULL, &p, &e), &e);
-    must(quality_compute(&m, NULL, 0, &q, &e), &e);
+    must(quality_compute(&m, NULL, 0, NULL, &q, &e), &e);
     double r = mean_radius(&m);
     printf("noisy sphere: curvature mean %.4f; after 10 taubin iterations %.5f (1/r = %.5f)\n", noisy,
            q.curvature_mean, 1 / r);
-    CHECK(noisy > q.curvature_mean);
+    CHECK(noisy > 1.5 * q.curvature_mean);
     CHECK(fabs(q.curvature_mean * r - 1) < 0.05);
     mesh_free(&m);
 }
@@ -704,7 +797,8 @@ static void test_correction_synthetic(void)
     mesh m;
     make_icosphere(&m, 6.4, 4);
     correct_report rep;
-    must(correct_mesh(&m, pts, n, 1, &rep, &e), &e);
+    correct_params one = {.rings = 1};
+    must(correct_mesh(&m, pts, n, &one, &rep, &e), &e);
     double r = mean_radius(&m);
     printf("synthetic correction: %zu points, E %.4f -> %.4f mm, signed %.4f -> %.4f, mean radius 6.4 -> %.4f\n", n,
            rep.before.mean_abs, rep.after.mean_abs, rep.before.signed_mean, rep.after.signed_mean, r);
@@ -716,7 +810,7 @@ static void test_correction_synthetic(void)
     must(correct_boundary_points(&v, 2, CORRECT_REF_CENTRES, "ball", &pts, &n, &e), &e);
     mesh_free(&m);
     make_icosphere(&m, 6.4, 4);
-    must(correct_mesh(&m, pts, n, 1, &rep, &e), &e);
+    must(correct_mesh(&m, pts, n, &one, &rep, &e), &e);
     double rc = mean_radius(&m);
     printf("centres reference: mean radius %.4f (faces %.4f; half voxel 0.25)\n", rc, r);
     CHECK(r - rc > 0.12 && r - rc < 0.28);
@@ -725,7 +819,8 @@ static void test_correction_synthetic(void)
     must(correct_boundary_points(&v, 2, CORRECT_REF_FACES, "ball", &pts, &n, &e), &e);
     mesh_free(&m);
     make_icosphere(&m, 6.4, 4);
-    must(correct_mesh(&m, pts, n, 2, &rep, &e), &e);
+    correct_params two = {.rings = 2};
+    must(correct_mesh(&m, pts, n, &two, &rep, &e), &e);
     double r2 = mean_radius(&m), sd2 = 0;
     for (size_t i = 0; i < m.nv; i++) {
         const double *q = m.v + 3 * i;
@@ -736,7 +831,54 @@ static void test_correction_synthetic(void)
     printf("rings 2: mean radius %.4f, radial SD %.4f, E after %.4f\n", r2, sd2, rep.after.mean_abs);
     CHECK_NEAR(r2, 6.0, 0.03);
     CHECK(rep.vertices_moved == m.nv);
-    CHECK(correct_mesh(&m, pts, n, 0, &rep, &e) == SD_EUSAGE);
+    /* the default: a Gaussian of sigma = 1 voxel (0.5 mm) */
+    correct_params gau;
+    correct_defaults(&gau, &v);
+    CHECK(gau.rings == CORRECT_RINGS_AUTO && fabs(gau.sigma - 0.5) < 1e-12);
+    mesh_free(&m);
+    make_icosphere(&m, 6.4, 4);
+    must(correct_mesh(&m, pts, n, &gau, &rep, &e), &e);
+    double rg = mean_radius(&m);
+    printf("gaussian sigma 0.5 mm: mean radius %.4f, %.1f neighbours per vertex, E after %.4f\n", rg,
+           rep.neighbours_mean, rep.after.mean_abs);
+    CHECK_NEAR(rg, 6.0, 0.03);
+    CHECK(rep.neighbours_mean > 20);
+    /* a Gaussian narrower than every edge is the direct correction by
+     * D-bar_i (thesis Fig. 3.10 b): vertices without points stay */
+    correct_params tiny = {.rings = CORRECT_RINGS_AUTO, .sigma = 1e-3};
+    mesh_free(&m);
+    make_icosphere(&m, 6.4, 4);
+    must(mesh_compute_normals(&m, &e), &e);
+    double *D = malloc(n * sizeof *D), *dsum = calloc(m.nv, sizeof *dsum), *v0 = malloc(3 * m.nv * sizeof *v0);
+    uint32_t *nearest = malloc(n * sizeof *nearest);
+    size_t *dcnt = calloc(m.nv, sizeof *dcnt);
+    correct_accuracy acc;
+    must(correct_accuracy_eval(&m, pts, n, &acc, D, nearest, &e), &e);
+    for (size_t k = 0; k < n; k++) {
+        dsum[nearest[k]] += D[k];
+        dcnt[nearest[k]]++;
+    }
+    double *vn0 = malloc(3 * m.nv * sizeof *vn0);
+    memcpy(v0, m.v, 3 * m.nv * sizeof *v0);
+    memcpy(vn0, m.vn, 3 * m.nv * sizeof *vn0);
+    must(correct_mesh(&m, pts, n, &tiny, &rep, &e), &e);
+    double worst_direct = 0;
+    for (size_t i = 0; i < m.nv; i++)
+        for (int a = 0; a < 3; a++) {
+            double want = v0[3 * i + a] - (dcnt[i] ? dsum[i] / (double)dcnt[i] : 0) * vn0[3 * i + a];
+            worst_direct = fmax(worst_direct, fabs(m.v[3 * i + a] - want));
+        }
+    CHECK(worst_direct < 1e-12 && rep.neighbours_mean == 1);
+    free(D);
+    free(dsum);
+    free(v0);
+    free(vn0);
+    free(nearest);
+    free(dcnt);
+    correct_params bad = {.rings = 0, .sigma = 0};
+    CHECK(correct_mesh(&m, pts, n, &bad, &rep, &e) == SD_EUSAGE);
+    bad.rings = -1;
+    CHECK(correct_mesh(&m, pts, n, &bad, &rep, &e) == SD_EUSAGE);
     free(pts);
     mesh_free(&m);
     volume_free(&v);

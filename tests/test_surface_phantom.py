@@ -3,16 +3,18 @@ saddle-ingest -> saddle-smooth (box 3) -> saddle-isosurface -> saddle-correct
 -> saddle-laplace (1 and 3 iterations) -> saddle-quality, then saddle-dilate
 (1.2 mm) and saddle-crop of each cartilage against the opposing bone.
 
-Checks, for MC1 and TZ: the correction lowers the accuracy error E (thesis
-Table 3.2); one Laplacian iteration lowers the edge-ratio SD and the mean
-curvature and three lower them further (Table 3.3). The cropped patches are
-single connected open meshes; in the phantom's own coordinates the TZ patch
-covers every point of the saddle that MC1 faces within 3.5 mm (the detail
-image's MC1 is flexed 15 degrees, so it sits about 5 mm towards -x: the
-4 mm crop follows it, and the part of SPEC §10's |x| <= 7, |z| <= 8 patch it
-covers is printed), stays on the articular top (no part of the block's
-sides more than 3 mm below the rim), and the MC1 patch lies on the base,
-nothing of the shaft (which begins 14 mm from the base apex)."""
+Checks, on the phantoms of seeds 1 and 2, for MC1 and TZ: the correction
+lowers the accuracy error E (thesis Table 3.2); one Laplacian iteration
+lowers the edge-ratio SD and the mean curvature and three lower them
+further (Table 3.3). The cropped patches are single connected open meshes;
+in the phantom's own coordinates the TZ patch covers the whole saddle of
+SPEC §10 (|x| <= 7, |z| <= 8 mm: every point of it within 1.8 mm of the
+patch, the cartilage being 1.2 mm thick) although the detail image's MC1 is
+flexed 15 degrees and its base has slid about 5 mm towards -x (the 4 mm
+rule alone covers about 80 %; saddle-crop grows that contact zone over the
+rest of the facet, crop.h), stays on the articular top (no part of the
+block's sides more than 3 mm below the rim), and the MC1 patch lies on the
+base, nothing of the shaft (which begins 14 mm from the base apex)."""
 import json
 import os
 import sys
@@ -21,12 +23,16 @@ import numpy as np
 
 import surface_tools as st
 
-TMP = os.path.join(os.environ.get("SADDLE_TMP", "/tmp"), "test_surface_phantom")
-os.makedirs(TMP, exist_ok=True)
+TMP0 = os.path.join(os.environ.get("SADDLE_TMP", "/tmp"), "test_surface_phantom")
+TMP = TMP0
 failures = []
 
 
+PREFIX = ""
+
+
 def check(cond, what):
+    what = PREFIX + what
     print(("ok   " if cond else "FAIL ") + what)
     if not cond:
         failures.append(what)
@@ -57,11 +63,25 @@ def transform(m, v):
 
 
 def main():
+    global TMP, PREFIX
     for verb in ("phantom", "ingest", "smooth", "isosurface", "correct", "laplace", "quality", "dilate", "crop"):
         if not os.access(st.exe(verb), os.X_OK):
             print("SKIP: %s is not built" % st.exe(verb))
             return 77
-    stage("phantom", "--seed", 1, p("subject"))
+    for seed in (1, 2):
+        TMP = os.path.join(TMP0, "seed%d" % seed)
+        os.makedirs(TMP, exist_ok=True)
+        PREFIX = "seed %d: " % seed
+        one_phantom(seed)
+    if failures:
+        print("%d failure(s)" % len(failures))
+        return 1
+    print("all passed")
+    return 0
+
+
+def one_phantom(seed):
+    stage("phantom", "--seed", seed, p("subject"))
     with open(p("subject/truth.json")) as fp:
         truth = json.load(fp)
     lab = p("detail.nii.gz")
@@ -138,8 +158,12 @@ def main():
           "TZ patch covers the %d saddle points that MC1 faces within 3.5 mm (farthest %.2f mm from the patch, "
           "cartilage 1.2)" % (faced.sum(), d[faced].max()))
     spec = (np.abs(xs) <= 7) & (np.abs(zs) <= 8)
-    print("TZ patch covers %.0f %% of SPEC §10's saddle |x| <= 7, |z| <= 8 (%.0f %% of it within 3.5 mm of MC1)" % (
-        100 * (d[spec] < 1.8).mean(), 100 * faced[spec].mean()))
+    with open(p("TZ-patch.json")) as fp:
+        cj = json.load(fp)["summary"]
+    check(d[spec].max() < 1.2 + 0.6,
+          "TZ patch covers the whole saddle of SPEC §10, |x| <= 7, |z| <= 8 (%d points, farthest %.2f mm from the "
+          "patch; %.0f %% of it within 3.5 mm of MC1; contact zone %d faces, grown by %d)" % (
+              spec.sum(), d[spec].max(), 100 * faced[spec].mean(), cj["faces_contact"], cj["faces_grown"]))
     xc = np.clip(tz[:, 0], -10, 10)
     rim = np.sqrt(rho ** 2 - xc ** 2) + np.clip(tz[:, 2], -10, 10) ** 2 / (2 * kappa)
     check((tz[:, 1] > rim - 3.0).all(), "TZ patch: on the articular top, nothing of the sides (lowest %.2f mm below "
@@ -153,12 +177,6 @@ def main():
                                                                                                   along.max()))
     check(along.max() < 10.0, "MC1 patch: on the base, nothing of the shaft (up to %.1f mm from the apex; the shaft "
           "begins at 14)" % along.max())
-
-    if failures:
-        print("%d failure(s)" % len(failures))
-        return 1
-    print("all passed")
-    return 0
 
 
 if __name__ == "__main__":

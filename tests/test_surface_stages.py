@@ -241,6 +241,24 @@ def main():
         sj = json.load(fp)
     check(all(s > 50 for s in sj["summary"]["segments"]), "slice report: segments per surface %s"
           % sj["summary"]["segments"])
+    # the same slice chosen by a point (mm) or by a surface's centroid
+    for opt, val in (("--through", "%r,%r,%r" % tuple(float(x) for x in centre)),
+                     ("--through-centroid", path("sphere.ply"))):
+        png2 = path("slice-through.png")
+        p = st.run("slice", "--axis", "k", opt, val, "--report", path("s2.json"), path("labels-aniso.nii.gz"), png2,
+                   path("sphere.ply") + ":red", path("dil.ply") + ":blue")
+        with open(path("s2.json")) as fp:
+            s2 = json.load(fp)
+        check(p.returncode == 0 and s2["parameters"]["index"] == kc and open(png2, "rb").read() == open(png, "rb").read(),
+              "saddle-slice %s: index %s (want %d), the same picture" % (opt, s2["parameters"]["index"], kc))
+    p = st.run("slice", "--axis", "k", "--through", "0,0,1e4", path("labels-aniso.nii.gz"), path("o.png"),
+               path("sphere.ply"))
+    check(p.returncode == 3 and "outside the image" in p.stderr and not os.path.exists(path("o.png")),
+          "saddle-slice --through a point outside the image: exit %d, %r" % (p.returncode, p.stderr.strip()))
+    p = st.run("slice", "--index", kc, "--through", "0,0,0", path("labels-aniso.nii.gz"), path("o.png"),
+               path("sphere.ply"))
+    check(p.returncode == 2 and not os.path.exists(path("o.png")), "saddle-slice --index with --through: exit %d"
+          % p.returncode)
     check(not leftovers(), "no temporary files left behind")
 
     if failures:

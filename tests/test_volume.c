@@ -239,8 +239,28 @@ static void test_float(void)
     read_file(path, &h);
     CHECK(header_short(h, 70) == DT_FLOAT32);
     free(h);
-    volume_free(&v);
     volume_free(&r);
+    /* a NaN, then an infinity, in the float data: an error naming the
+     * voxel (libnifti's loader would read them as 0) */
+    const char *raw_path = tmp_path("float-nan.nii");
+    CHECK(volume_write(raw_path, &v, &err) == SD_OK);
+    unsigned char *b;
+    size_t n = read_raw(raw_path, &b);
+    float off;
+    memcpy(&off, b + 108, 4);                   /* vox_offset */
+    float bad[2] = {NAN, -INFINITY};
+    const char *want[2] = {"non-finite value (nan) at voxel (2, 3, 1)", "non-finite value (inf) at voxel (2, 3, 1)"};
+    for (int k = 0; k < 2; k++) {
+        memcpy(b + (size_t)off + 4 * (2 + 5 * (3 + 4 * 1)), &bad[k], 4);
+        FILE *f = fopen(raw_path, "wb");
+        CHECK(f && fwrite(b, 1, n, f) == n);
+        fclose(f);
+        CHECK(volume_read(raw_path, &r, &err) == SD_EDATA);
+        CHECK(strstr(err.msg, want[k]) != NULL && strstr(err.msg, "float-nan.nii: ") != NULL);
+        CHECK(r.data == NULL);
+    }
+    free(b);
+    volume_free(&v);
 }
 
 static void test_deterministic(void)
