@@ -22,6 +22,8 @@
 #   out/<id>/surfaces/detail/<bone>-cartilage.ply + <bone>-cartilage.quality.json
 #        |  saddle-frame: PCA frames (MC1-3), paraboloid frame (TZ)   eq. 3.22-3.32
 #   out/<id>/frames.json
+#        |  saddle-pose: detail -> reference pose of MC1, then TZ      eq. 3.40-3.44
+#   out/<id>/poses/{mc1,tz}.json
 #
 # Later stages (frames, poses, model, equilibrium, experiments) are added here
 # as they land.
@@ -55,7 +57,8 @@ subject_results = $(OUT)/$(1)/volumes/reference.json $(OUT)/$(1)/volumes/detail.
   $(foreach b,$(reference_bones),$(OUT)/$(1)/surfaces/reference/$(b).quality.json) \
   $(foreach b,$(detail_bones),$(OUT)/$(1)/surfaces/detail/$(b).quality.json \
                               $(OUT)/$(1)/surfaces/detail/$(b)-cartilage.quality.json) \
-  $(OUT)/$(1)/surfaces/detail/slice.png $(OUT)/$(1)/frames.json
+  $(OUT)/$(1)/surfaces/detail/slice.png $(OUT)/$(1)/frames.json \
+  $(OUT)/$(1)/poses/mc1.json $(OUT)/$(1)/poses/tz.json
 
 .PHONY: all samples results status
 
@@ -110,7 +113,7 @@ args = $$(cat $(OUT)/$*/params/$(1).args)
 # A subject whose subject.json is invalid has its .args files set aside (in
 # params/.kept, mtimes kept, back when it is fixed); its stages then fail
 # with saddle-params' message while `make -k` goes on with the others.
-params_files = ingest smooth-reference smooth-detail correct laplace-reference laplace-detail dilate crop frame
+params_files = ingest smooth-reference smooth-detail correct laplace-reference laplace-detail dilate crop frame pose
 subject_json = $(or $(wildcard $(SUBJECTS)/$(1)/subject.json),-)
 $(foreach id,$(ids),$(shell p=$(OUT)/$(id)/params; mkdir -p $$p/.kept $(OUT)/$(id)/logs && \
   { mv $$p/.kept/*.args $$p/ 2>/dev/null; \
@@ -170,6 +173,14 @@ $(OUT)/%/surfaces/detail/slice.png: $(OUT)/%/volumes/detail.nii.gz $(detail_surf
 # paraboloid frame of TZ on its articular patch.
 $(OUT)/%/frames.json: $(foreach b,$(reference_bones),$(OUT)/%/surfaces/reference/$(b).ply) $(OUT)/%/params/frame.args $(BIN)/saddle-frame
 	$(call stage,frame,$(BIN)/saddle-frame $(call args,frame) --patch $(OUT)/$*/surfaces/reference/tz-articular.ply --report $(OUT)/$*/frames.report.json $(foreach b,$(reference_bones),$(OUT)/$*/surfaces/reference/$(b).ply) $@)
+
+# Pose estimation, detail -> reference, on the bone surfaces (SPEC §4). TZ takes
+# MC1's pose as a prior, which settles the near-symmetric TZ.
+$(OUT)/%/poses/mc1.json: $(OUT)/%/surfaces/detail/mc1.ply $(OUT)/%/surfaces/reference/mc1.ply $(OUT)/%/params/pose.args $(BIN)/saddle-pose
+	$(call stage,pose-mc1,$(BIN)/saddle-pose $(call args,pose) --report $(OUT)/$*/poses/mc1.report.json $(OUT)/$*/surfaces/detail/mc1.ply $(OUT)/$*/surfaces/reference/mc1.ply $@)
+
+$(OUT)/%/poses/tz.json: $(OUT)/%/surfaces/detail/tz.ply $(OUT)/%/surfaces/reference/tz.ply $(OUT)/%/poses/mc1.json $(OUT)/%/params/pose.args $(BIN)/saddle-pose
+	$(call stage,pose-tz,$(BIN)/saddle-pose $(call args,pose) --prior $(OUT)/$*/poses/mc1.json --report $(OUT)/$*/poses/tz.report.json $(OUT)/$*/surfaces/detail/tz.ply $(OUT)/$*/surfaces/reference/tz.ply $@)
 
 # Per subject, each result: done (up to date), stale (exists, out of date),
 # missing; and the stages whose last run failed.

@@ -38,11 +38,14 @@ static const param_def defs[] = {
     {"surfaces", "crop_grow_distance", "crop", "--grow-distance", P_NUMBER, NULL, 0, 100, NULL},
     {"surfaces", "crop_box", "crop", "--box", P_NUMBERS, NULL, -1e6, 1e6, "6"},
     {"surfaces", "crop_sphere", "crop", "--sphere", P_NUMBERS, NULL, -1e6, 1e6, "4"},
+    {"pose", "samples", "pose", "--samples", P_INT, "100000", 1000, 1e8, NULL},
+    {"pose", "runs", "pose", "--runs", P_INT, "100", 1, 100000, NULL},
+    {"pose", "seed", "pose", "--seed", P_INT, "1", 0, 4294967295.0, NULL},
     {"frames", "select_distance", "frame", "--select-distance", P_NUMBER, NULL, 0, 100, NULL},
     {"frames", "select_sphere", "frame", "--select-sphere", P_NUMBERS, NULL, -1e6, 1e6, "4"},
 };
 static const char *const bones[4] = {"tz", "mc1", "mc2", "mc3"};
-static const char *const top_keys[] = {"labels", "side", "surfaces", "frames", "about", NULL};
+static const char *const top_keys[] = {"labels", "side", "surfaces", "frames", "pose", "about", NULL};
 
 static params_file *file_for(params_file *files, size_t max, size_t *n, const char *name, sd_error *err)
 {
@@ -138,8 +141,8 @@ static sd_status check_keys(const json_t *subject, const char *where, sd_error *
         for (int i = 0; top_keys[i]; i++)
             ok |= strcmp(key, top_keys[i]) == 0;
         if (!ok)
-            return sd_fail(err, SD_EDATA, "%s: unknown key \"%s\" (expected labels, side, surfaces, frames)", where, key);
-        if (strcmp(key, "surfaces") == 0 || strcmp(key, "frames") == 0) {
+            return sd_fail(err, SD_EDATA, "%s: unknown key \"%s\" (expected labels, side, surfaces, frames, pose)", where, key);
+        if (strcmp(key, "surfaces") == 0 || strcmp(key, "frames") == 0 || strcmp(key, "pose") == 0) {
             if (!json_is_object(val))
                 return sd_fail(err, SD_EDATA, "%s: \"%s\" is not an object", where, key);
             const char *k2;

@@ -22,7 +22,7 @@ static void usage(void)
            "reference_laplace [3], detail_laplace [1], laplace_method\n"
            "[explicit], cartilage_thickness [1.2], crop_distance [4], crop_box\n"
            "[x0,y0,z0,x1,y1,z1], crop_sphere [cx,cy,cz,r]}, frames {select_distance,\n"
-           "select_sphere [cx,cy,cz,r]}.\n"
+           "select_sphere [cx,cy,cz,r]}, pose {samples [100000], runs [100], seed [1]}.\n"
            "\n"
            "  --report F   JSON side file: the files and which of them changed\n"
            "  --help       this text\n"

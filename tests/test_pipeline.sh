@@ -21,31 +21,33 @@ pipe() { make --no-print-directory -C "$src" -f pipeline/Makefile BIN="$bin" SUB
 stages() { sed 's|^[^ ]*/saddle-\([a-z]*\) .*|\1|' "$tmp/launched" | sort | uniq -c | awk '{print $2 "=" $1}' | tr '\n' ' '; }
 
 "$bin/saddle-phantom" --seed 3 "$tmp/subjects/p3" > /dev/null
+echo '{"pose": {"runs": 5, "samples": 20000}}' > "$tmp/subjects/p3/subject.json"   # keep the test short
 pipe all > "$tmp/log1" 2>&1 || { cat "$tmp/log1"; exit 1; }
 echo "first run: $(stages)"
-ok "all 41 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 41 ]'
-ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 frame=1 ingest=2 isosurface=6 laplace=6 quality=8 slice=1 smooth=6 summary=1 " ]'
+ok "all 43 stages ran through the launch prefix" '[ $(wc -l < $tmp/launched) -eq 43 ]'
+ok "each stage kind ran the expected number of times" '[ "$(stages)" = "correct=6 crop=2 dilate=2 frame=1 ingest=2 isosurface=6 laplace=6 pose=2 quality=8 slice=1 smooth=6 summary=1 " ]'
 ok "the detail image is smoothed with n = 3, the reference with n = 7" 'grep -q "saddle-smooth --label 2 --box 3 .*detail.nii.gz" $tmp/launched && grep -q "saddle-smooth --label 2 --box 7 .*reference.nii.gz" $tmp/launched'
 ok "reference surfaces get 3 Laplacian iterations, detail 1" '[ $(grep -c "saddle-laplace --iterations 3 .*reference" $tmp/launched) -eq 4 ] && [ $(grep -c "saddle-laplace --iterations 1 .*detail" $tmp/launched) -eq 2 ]'
+ok "pose options from subject.json reach saddle-pose" '[ $(grep -c "saddle-pose --samples 20000 --runs 5 --seed 1 " $tmp/launched) -eq 2 ]'
 ok "cartilage patches and quality reports exist" '[ -s $tmp/out/p3/surfaces/detail/mc1-cartilage.ply ] && [ -s $tmp/out/p3/surfaces/reference/mc3.quality.json ]'
-ok "a log and a wall time per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 41 ] && [ $(ls $tmp/out/p3/logs/*.time | wc -l) -eq 41 ]'
+ok "a log and a wall time per stage" '[ $(ls $tmp/out/p3/logs/*.log | wc -l) -ge 43 ] && [ $(ls $tmp/out/p3/logs/*.time | wc -l) -eq 43 ]'
 ok "summary.json and summary.csv" '[ -s $tmp/out/p3/summary.json ] && [ $(wc -l < $tmp/out/summary.csv) -eq 2 ] && grep -q "^p3," $tmp/out/summary.csv'
 
 : > "$tmp/launched"
 pipe all > "$tmp/log2" 2>&1
 ok "a second run runs nothing" '[ ! -s $tmp/launched ]'
 pipe status > "$tmp/status"
-ok "status: every result done" '! grep -qv " done$" $tmp/status && [ $(wc -l < $tmp/status) -eq 12 ]'
+ok "status: every result done" '! grep -qv " done$" $tmp/status && [ $(wc -l < $tmp/status) -eq 14 ]'
 
 touch "$tmp/subjects/p3/detail.nii.gz"
 pipe status > "$tmp/status"
-ok "status: the detail results are stale" '[ $(grep -c " stale$" $tmp/status) -eq 6 ] && ! grep -q "reference.* stale" $tmp/status'
+ok "status: the detail results are stale" '[ $(grep -c " stale$" $tmp/status) -eq 8 ] && ! grep -q "reference.* stale" $tmp/status'
 pipe all > "$tmp/log3" 2>&1
 echo "after touching detail.nii.gz: $(stages)"
-ok "touching the detail volume reruns only detail stages" '! grep -q "/reference" $tmp/launched && [ $(wc -l < $tmp/launched) -eq 19 ]'
+ok "touching the detail volume reruns only detail stages (and the poses)" '! grep -qE "saddle-(ingest|smooth|isosurface|correct|laplace|frame) .*/reference|surfaces/reference/[a-z0-9]+\.quality\.json" $tmp/launched && [ $(wc -l < $tmp/launched) -eq 21 ]'
 
 : > "$tmp/launched"
-echo '{"surfaces": {"crop_distance": 5}}' > "$tmp/subjects/p3/subject.json"
+echo '{"pose": {"runs": 5, "samples": 20000}, "surfaces": {"crop_distance": 5}}' > "$tmp/subjects/p3/subject.json"
 pipe all > "$tmp/log4" 2>&1
 echo "after changing crop_distance: $(stages)"
 ok "a new crop distance reruns crop and the patch quality only" '[ "$(stages)" = "crop=2 quality=2 slice=1 summary=1 " ]'
