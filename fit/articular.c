@@ -41,27 +41,6 @@ static int edge_cmp(const void *x, const void *y)
     return p->face < q->face ? -1 : p->face > q->face;
 }
 
-static uint32_t uf_find(uint32_t *parent, uint32_t x)
-{
-    while (parent[x] != x) {
-        parent[x] = parent[parent[x]];
-        x = parent[x];
-    }
-    return x;
-}
-
-static void uf_union(uint32_t *parent, uint32_t x, uint32_t y)
-{
-    x = uf_find(parent, x);
-    y = uf_find(parent, y);
-    if (x != y) {
-        if (x < y)
-            parent[y] = x;
-        else
-            parent[x] = y;
-    }
-}
-
 static double face_area(const double *v, const uint32_t *f)
 {
     const double *a = v + 3 * f[0], *b = v + 3 * f[1], *c = v + 3 * f[2];
@@ -75,55 +54,14 @@ static double face_area(const double *v, const uint32_t *f)
  * largest edge-connected component by area. */
 static sd_status largest_patch(const mesh *m, unsigned char *keep, size_t *components, sd_error *err)
 {
-    size_t nf = m->nf, ne = 0;
-    *components = 0;
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t])
-            ne += 3;
-    uint32_t *parent = malloc((nf ? nf : 1) * sizeof *parent);
-    double *area = calloc(nf ? nf : 1, sizeof *area);
-    edge_rec *e = malloc((ne ? ne : 1) * sizeof *e);
-    if (!parent || !area || !e) {
-        free(parent);
-        free(area);
-        free(e);
+    double *area = malloc((m->nf ? m->nf : 1) * sizeof *area);
+    if (!area)
         return sd_fail(err, SD_EFAIL, "articular: out of memory");
-    }
-    size_t q = 0;
-    for (size_t t = 0; t < nf; t++) {
-        parent[t] = (uint32_t)t;
-        if (!keep[t])
-            continue;
-        for (int k = 0; k < 3; k++) {
-            uint32_t u = m->f[3 * t + k], v = m->f[3 * t + (k + 1) % 3];
-            e[q].a = u < v ? u : v;
-            e[q].b = u < v ? v : u;
-            e[q].face = (uint32_t)t;
-            q++;
-        }
-    }
-    qsort(e, ne, sizeof *e, edge_cmp);
-    for (size_t i = 1; i < ne; i++)
-        if (e[i].a == e[i - 1].a && e[i].b == e[i - 1].b)
-            uf_union(parent, e[i].face, e[i - 1].face);
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t]) {
-            uint32_t r = uf_find(parent, (uint32_t)t);
-            if (r == t)
-                (*components)++;
-            area[r] += face_area(m->v, m->f + 3 * t);
-        }
-    size_t best = SIZE_MAX;
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t] && parent[t] == t && (best == SIZE_MAX || area[t] > area[best]))
-            best = t;
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t])
-            keep[t] = uf_find(parent, (uint32_t)t) == best;
-    free(parent);
+    for (size_t t = 0; t < m->nf; t++)
+        area[t] = face_area(m->v, m->f + 3 * t);
+    sd_status s = mesh_keep_largest_patch(m, keep, area, components, err);
     free(area);
-    free(e);
-    return SD_OK;
+    return s;
 }
 
 /* Boundary loops of the patch (directed edges whose reverse is not in the

@@ -29,80 +29,9 @@ static int edge_cmp(const void *x, const void *y)
     return p->face < q->face ? -1 : p->face > q->face;
 }
 
-static uint32_t uf_find(uint32_t *parent, uint32_t x)
-{
-    while (parent[x] != x) {
-        parent[x] = parent[parent[x]];
-        x = parent[x];
-    }
-    return x;
-}
-
-static void uf_union(uint32_t *parent, uint32_t x, uint32_t y)
-{
-    x = uf_find(parent, x);
-    y = uf_find(parent, y);
-    if (x == y)
-        return;
-    if (x < y)
-        parent[y] = x;      /* the root is the lowest face index */
-    else
-        parent[x] = y;
-}
-
 sd_status crop_largest_component(const mesh *m, unsigned char *keep, size_t *components, sd_error *err)
 {
-    size_t nf = m->nf, ne = 0;
-    *components = 0;
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t])
-            ne += 3;
-    uint32_t *parent = malloc((nf ? nf : 1) * sizeof *parent);
-    size_t *size = calloc(nf ? nf : 1, sizeof *size);
-    edge_rec *e = malloc((ne ? ne : 1) * sizeof *e);
-    if (!parent || !size || !e) {
-        free(parent);
-        free(size);
-        free(e);
-        return sd_fail(err, SD_EFAIL, "crop: out of memory");
-    }
-    size_t q = 0;
-    for (size_t t = 0; t < nf; t++) {
-        parent[t] = (uint32_t)t;
-        if (!keep[t])
-            continue;
-        for (int k = 0; k < 3; k++) {
-            uint32_t u = m->f[3 * t + k], v = m->f[3 * t + (k + 1) % 3];
-            e[q].a = u < v ? u : v;
-            e[q].b = u < v ? v : u;
-            e[q].face = (uint32_t)t;
-            q++;
-        }
-    }
-    qsort(e, ne, sizeof *e, edge_cmp);
-    for (size_t k = 1; k < ne; k++)
-        if (e[k].a == e[k - 1].a && e[k].b == e[k - 1].b)
-            uf_union(parent, e[k].face, e[k - 1].face);
-    free(e);
-    size_t best_size = 0;
-    uint32_t best = UINT32_MAX;
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t]) {
-            uint32_t r = uf_find(parent, (uint32_t)t);
-            if (size[r]++ == 0)
-                (*components)++;
-        }
-    for (size_t t = 0; t < nf; t++)     /* roots are the lowest face of their component */
-        if (keep[t] && parent[t] == t && size[t] > best_size) {
-            best_size = size[t];
-            best = (uint32_t)t;
-        }
-    for (size_t t = 0; t < nf; t++)
-        if (keep[t])
-            keep[t] = uf_find(parent, (uint32_t)t) == best;
-    free(parent);
-    free(size);
-    return SD_OK;
+    return mesh_keep_largest_patch(m, keep, NULL, components, err);
 }
 
 sd_status crop_extract(const mesh *m, const unsigned char *keep, mesh *out, sd_error *err)

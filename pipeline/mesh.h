@@ -88,4 +88,10 @@ sd_status mesh_write(const char *path, const mesh *m, sd_error *err);
  * non-affine transform is SD_EDATA. */
 sd_status mesh_transform(mesh *m, const double xf[16], sd_error *err);
 
+/* Reduce the face selection keep[nf] (nonzero = selected) to its largest
+ * edge-connected patch, by total weight (weight[nf], NULL: face count; ties:
+ * the patch with the lowest face index); *components counts the patches. */
+sd_status mesh_keep_largest_patch(const mesh *m, unsigned char *keep, const double *weight, size_t *components,
+                                  sd_error *err);
+
 #endif
