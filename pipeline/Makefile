@@ -66,7 +66,9 @@ subject_results = $(OUT)/$(1)/volumes/reference.json $(OUT)/$(1)/volumes/detail.
 all: samples
 	@$(MAKE) --no-print-directory -f pipeline/Makefile results
 
-results: $(OUT)/summary.csv
+# (The results are named here, not only through summary.json's second
+# expansion, so that Make never treats a missing one as an intermediate.)
+results: $(foreach id,$(ids),$(call subject_results,$(id))) $(OUT)/summary.csv
 	@echo "saddle: results are in $(OUT)/<id>/ for $(words $(ids)) subject(s): $(ids)"
 	@echo "  volumes/   cleaned label volumes and their reports"
 	@echo "  surfaces/  bone surfaces (PLY) of both images, cartilage patches, quality reports"

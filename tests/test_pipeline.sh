@@ -6,7 +6,7 @@
 set -u
 src=${SADDLE_SOURCE:?} bin=${SADDLE_BIN:?}
 tmp=$(mktemp -d "${SADDLE_TMP:-/tmp}/pipeline.XXXXXX")
-trap 'rm -rf "$tmp"' EXIT
+trap '[ -n "${KEEP:-}" ] || rm -rf "$tmp"' EXIT
 pass=0 fail=0
 ok() { if eval "$2"; then pass=$((pass + 1)); else fail=$((fail + 1)); echo "FAILED: $1"; fi; }
 
@@ -58,6 +58,22 @@ rm -rf "$tmp/out/p3/surfaces"
 pipe "$tmp/out/p3/surfaces/detail/tz.ply" > "$tmp/log5" 2>&1
 echo "building one file: $(stages)"
 ok "one file builds with exactly what it needs" '[ "$(stages)" = "correct=1 isosurface=1 laplace=1 smooth=1 " ] && [ -s $tmp/out/p3/surfaces/detail/tz.ply ]'
+
+# A subject with a corrupt volume fails with a clear message while -k completes the others.
+mkdir -p "$tmp/subjects/bad"
+cp "$tmp/subjects/p3/reference.nii.gz" "$tmp/subjects/bad/reference.nii.gz"
+head -c 2000 "$tmp/subjects/p3/detail.nii.gz" > "$tmp/subjects/bad/detail.nii.gz"
+cp "$tmp/subjects/p3/subject.json" "$tmp/subjects/bad/subject.json"
+rm -rf "$tmp/out/p3/surfaces/detail"
+pipe -k all > "$tmp/log6" 2>&1
+rc=$?
+ok "make -k with a corrupt subject fails overall" '[ $rc -ne 0 ]'
+ok "the corrupt volume is named in one clear message" 'grep -q "^saddle-ingest: $tmp/subjects/bad/detail.nii.gz: " $tmp/log6'
+ok "the other subject is completed" '[ -s $tmp/out/p3/surfaces/detail/mc1-cartilage.quality.json ] && [ -s $tmp/out/p3/poses/tz.json ]'
+ok "the corrupt subject still gets its reference surfaces" '[ -s $tmp/out/bad/surfaces/reference/tz.ply ]'
+ok "no output of the failed stage is left" '[ ! -e $tmp/out/bad/volumes/detail.nii.gz ] && [ -z "$(ls -a $tmp/out/bad/volumes | grep tmp-)" ]'
+pipe status > "$tmp/status" 2>&1
+ok "status names the failed stage" 'grep -q "^bad detail-ingest failed" $tmp/status'
 
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]
