@@ -71,7 +71,8 @@ all: samples
 results: $(foreach id,$(ids),$(call subject_results,$(id))) $(OUT)/summary.csv
 	@echo "saddle: results are in $(OUT)/<id>/ for $(words $(ids)) subject(s): $(ids)"
 	@echo "  volumes/   cleaned label volumes and their reports"
-	@echo "  surfaces/  bone surfaces (PLY) of both images, cartilage patches, quality reports"
+	@echo "  surfaces/  bone surfaces (PLY) of both images, cartilage patches, quality reports, slice.png"
+	@echo "  frames.json, poses/  bone frames; detail -> reference poses of MC1 and TZ"
 	@echo "  logs/      what each stage printed and how long it took"
 	@echo "  summary.json; over subjects: $(OUT)/summary.csv"
 
