@@ -157,19 +157,8 @@ static sd_status extract(const mesh *m, const double *vn, const unsigned char *k
     uint32_t *map = malloc((m->nv ? m->nv : 1) * sizeof *map);
     if (!map)
         return sd_fail(err, SD_EFAIL, "articular: out of memory");
-    for (size_t i = 0; i < m->nv; i++)
-        map[i] = UINT32_MAX;
-    size_t nf = 0;
-    for (size_t t = 0; t < m->nf; t++)
-        if (keep[t]) {
-            nf++;
-            for (int k = 0; k < 3; k++)
-                map[m->f[3 * t + k]] = 0;
-        }
-    size_t n = 0;
-    for (size_t i = 0; i < m->nv; i++)
-        if (map[i] == 0)
-            map[i] = (uint32_t)n++;
+    size_t n, nf;
+    mesh_patch_vertex_map(m, keep, map, &n, &nf);
     pt->n = n;
     pt->nf = nf;
     pt->index = malloc((n ? n : 1) * sizeof *pt->index);

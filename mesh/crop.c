@@ -40,19 +40,8 @@ sd_status crop_extract(const mesh *m, const unsigned char *keep, mesh *out, sd_e
     uint32_t *map = malloc((m->nv ? m->nv : 1) * sizeof *map);
     if (!map)
         return sd_fail(err, SD_EFAIL, "crop: out of memory");
-    for (size_t i = 0; i < m->nv; i++)
-        map[i] = UINT32_MAX;
-    size_t nf = 0;
-    for (size_t t = 0; t < m->nf; t++)
-        if (keep[t]) {
-            nf++;
-            for (int k = 0; k < 3; k++)
-                map[m->f[3 * t + k]] = 0;
-        }
-    size_t nv = 0;
-    for (size_t i = 0; i < m->nv; i++)
-        if (map[i] == 0)
-            map[i] = (uint32_t)nv++;
+    size_t nv, nf;
+    mesh_patch_vertex_map(m, keep, map, &nv, &nf);
     sd_status s = mesh_alloc(out, nv, nf, err);
     if (s) {
         free(map);

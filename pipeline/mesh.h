@@ -94,4 +94,9 @@ sd_status mesh_transform(mesh *m, const double xf[16], sd_error *err);
 sd_status mesh_keep_largest_patch(const mesh *m, unsigned char *keep, const double *weight, size_t *components,
                                   sd_error *err);
 
+/* Compact numbering of the vertices used by the selected faces: map[nv_of_m]
+ * gets each used vertex's new index in original order, UINT32_MAX for the
+ * others; *nv and *nf count the used vertices and the selected faces. */
+void mesh_patch_vertex_map(const mesh *m, const unsigned char *keep, uint32_t *map, size_t *nv, size_t *nf);
+
 #endif

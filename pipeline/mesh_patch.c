@@ -88,3 +88,20 @@ sd_status mesh_keep_largest_patch(const mesh *m, unsigned char *keep, const doub
     free(total);
     return SD_OK;
 }
+
+void mesh_patch_vertex_map(const mesh *m, const unsigned char *keep, uint32_t *map, size_t *nv, size_t *nf)
+{
+    for (size_t i = 0; i < m->nv; i++)
+        map[i] = UINT32_MAX;
+    *nf = 0;
+    for (size_t t = 0; t < m->nf; t++)
+        if (keep[t]) {
+            (*nf)++;
+            for (int k = 0; k < 3; k++)
+                map[m->f[3 * t + k]] = 0;
+        }
+    *nv = 0;
+    for (size_t i = 0; i < m->nv; i++)
+        if (map[i] == 0)
+            map[i] = (uint32_t)(*nv)++;
+}
