@@ -109,6 +109,7 @@ samples:
 	@if [ -z "$$(ls $(SUBJECTS)/*/reference.nii.gz 2>/dev/null)" ]; then \
 	  echo "saddle: no subjects in $(SUBJECTS)/; generating the sample subjects"; \
 	  mkdir -p $(SUBJECTS) && $(RUN) $(BIN)/saddle-phantom --seed 1 $(SUBJECTS)/phantom && \
+	  cp data/subjects/phantom.json $(SUBJECTS)/phantom/subject.json && \
 	  if [ -d $(SHARED)/data/opensim-hand ]; then \
 	    $(RUN) scripts/real-subject $(BIN) $(SHARED)/data/opensim-hand $(SUBJECTS)/opensim-hand; \
 	  fi; \

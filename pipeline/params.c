@@ -9,7 +9,7 @@
 #include "atomic.h"
 
 /* One subject.json parameter: section.key -> an option of one args file. */
-typedef enum { P_INT, P_NUMBER, P_CHOICE, P_NUMBERS } param_kind;
+typedef enum { P_INT, P_NUMBER, P_CHOICE, P_NUMBERS, P_NUMBER_OR_CHOICE } param_kind;
 
 typedef struct {
     const char *section, *key;  /* subject.json path; section NULL = top level */
@@ -18,7 +18,7 @@ typedef struct {
     param_kind kind;
     const char *deflt;          /* default value as text, NULL = omitted unless given */
     double lo, hi;              /* range for numbers */
-    const char *choices;        /* "a|b" for P_CHOICE; count for P_NUMBERS ("6") */
+    const char *choices;        /* "a|b" for P_CHOICE and P_NUMBER_OR_CHOICE; count for P_NUMBERS ("6") */
 } param_def;
 
 /* Defaults are SPEC §3's. Bones' labels and the side are handled apart. */
@@ -47,6 +47,7 @@ static const param_def defs[] = {
     {"frames", "terms", "frame", "--terms", P_CHOICE, NULL, 0, 0, "quadric|quartic"},
     {"frames", "window", "frame", "--window", P_CHOICE, NULL, 0, 0, "on|off"},
     {"model", "gravity", "assemble", "--gravity", P_NUMBER, NULL, -1e6, 1e6, NULL},
+    {"model", "mc1_attachment_shift", "assemble", "--mc1-attachment-shift", P_NUMBER_OR_CHOICE, NULL, -50, 50, "auto"},
 };
 static const char *const bones[4] = {"tz", "mc1", "mc2", "mc3"};
 static const char *const top_keys[] = {"labels", "side", "surfaces", "frames", "pose", "model", "about", NULL};
@@ -88,6 +89,23 @@ static sd_status format_number(const json_t *v, const param_def *d, const char *
     return SD_OK;
 }
 
+static sd_status format_choice(const json_t *v, const param_def *d, const char *where, char *buf, size_t size,
+                              sd_error *err)
+{
+    const char *s = json_string_value(v);
+    size_t len = s ? strlen(s) : 0;
+    const char *c = d->choices;
+    while (s && len && c) {
+        if (strncmp(c, s, len) == 0 && (c[len] == '|' || c[len] == '\0')) {
+            snprintf(buf, size, "%s", s);
+            return SD_OK;
+        }
+        c = strchr(c, '|');
+        c = c ? c + 1 : NULL;
+    }
+    return sd_fail(err, SD_EDATA, "%s: %s.%s must be one of %s", where, d->section, d->key, d->choices);
+}
+
 static sd_status format_value(const json_t *v, const param_def *d, const char *where, char *buf, size_t size,
                               sd_error *err)
 {
@@ -95,20 +113,15 @@ static sd_status format_value(const json_t *v, const param_def *d, const char *w
     case P_INT:
     case P_NUMBER:
         return format_number(v, d, where, buf, size, err);
-    case P_CHOICE: {
-        const char *s = json_string_value(v);
-        size_t len = s ? strlen(s) : 0;
-        const char *c = d->choices;
-        while (s && len && c) {
-            if (strncmp(c, s, len) == 0 && (c[len] == '|' || c[len] == '\0')) {
-                snprintf(buf, size, "%s", s);
-                return SD_OK;
-            }
-            c = strchr(c, '|');
-            c = c ? c + 1 : NULL;
-        }
-        return sd_fail(err, SD_EDATA, "%s: %s.%s must be one of %s", where, d->section, d->key, d->choices);
+    case P_NUMBER_OR_CHOICE: {
+        sd_error e2;
+        if ((json_is_number(v) ? format_number(v, d, where, buf, size, &e2) : format_choice(v, d, where, buf, size, &e2)))
+            return sd_fail(err, SD_EDATA, "%s: %s.%s must be a number in [%g, %g] or one of %s", where, d->section,
+                           d->key, d->lo, d->hi, d->choices);
+        return SD_OK;
     }
+    case P_CHOICE:
+        return format_choice(v, d, where, buf, size, err);
     case P_NUMBERS: {
         size_t want = (size_t)(d->choices[0] - '0');
         if (!json_is_array(v) || json_array_size(v) != want)

@@ -210,6 +210,131 @@ static sd_status snap_ligaments(assemble_model *m, sd_error *err)
     return s;
 }
 
+/* ------------------------------------------------ MC1 attachment shift */
+
+static double l0_rms(const ligament_row *lig, const double *l0, size_t n, xform pose, double shift, size_t *used)
+{
+    double ss = 0;
+    size_t k = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (isnan(l0[i]))
+            continue;
+        vec3 d = xform_point(pose, vec3_make(lig[i].dist[0], lig[i].dist[1] + shift, lig[i].dist[2]));
+        double r = vec3_dist(d, vec3_make(lig[i].prox[0], lig[i].prox[1], lig[i].prox[2])) - l0[i];
+        ss += r * r;
+        k++;
+    }
+    if (used)
+        *used = k;
+    return k ? sqrt(ss / (double)k) : NAN;
+}
+
+double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t n, xform pose, double *rms_before,
+                              double *rms_after)
+{
+    *rms_before = l0_rms(lig, l0, n, pose, 0, NULL);
+    /* a scan, then golden sections about its best point: the sum of squares
+     * is smooth but need not be convex over the range */
+    const double h = 0.25;
+    double best = 0, fbest = *rms_before;
+    for (double x = -40; x <= 40 + 1e-9; x += h) {
+        double f = l0_rms(lig, l0, n, pose, x, NULL);
+        if (f < fbest) {
+            fbest = f;
+            best = x;
+        }
+    }
+    const double g = 0.5 * (sqrt(5.0) - 1);
+    double a = best - h, b = best + h, c = b - g * (b - a), d = a + g * (b - a);
+    double fc = l0_rms(lig, l0, n, pose, c, NULL), fd = l0_rms(lig, l0, n, pose, d, NULL);
+    for (int it = 0; it < 80 && b - a > 1e-10; it++) {
+        if (fc < fd) {
+            b = d, d = c, fd = fc;
+            c = b - g * (b - a);
+            fc = l0_rms(lig, l0, n, pose, c, NULL);
+        } else {
+            a = c, c = d, fc = fd;
+            d = a + g * (b - a);
+            fd = l0_rms(lig, l0, n, pose, d, NULL);
+        }
+    }
+    double x = 0.5 * (a + b), fx = l0_rms(lig, l0, n, pose, x, NULL);
+    if (!(fx <= fbest)) {
+        x = best;
+        fx = fbest;
+    }
+    *rms_after = fx;
+    return x;
+}
+
+/* Table B.1's rest length of each ligament string (NAN where the table has
+ * none). */
+static sd_status read_thesis_l0(const char *path, const ligament_row *lig, size_t n, double *l0, sd_error *err)
+{
+    json_error_t je;
+    json_t *root = json_load_file(path, 0, &je);
+    if (!root)
+        return sd_fail(err, SD_EDATA, "%s: not valid JSON (line %d: %s)", path, je.line, je.text);
+    json_t *v = json_object_get(json_object_get(root, "ligament_l0_mm"), "values");
+    sd_status s = json_is_object(v) ? SD_OK : sd_fail(err, SD_EDATA, "%s: no object ligament_l0_mm.values", path);
+    size_t found = 0;
+    for (size_t i = 0; i < n && !s; i++) {
+        json_t *x = json_object_get(v, lig[i].name);
+        l0[i] = NAN;
+        if (!x)
+            continue;
+        if (!json_is_number(x) || !(json_number_value(x) > 0))
+            s = sd_fail(err, SD_EDATA, "%s: ligament_l0_mm.values.%s must be a positive length", path, lig[i].name);
+        else
+            l0[i] = json_number_value(x), found++;
+    }
+    if (!s && found < 2)
+        s = sd_fail(err, SD_EDATA, "%s: ligament_l0_mm.values names %zu of the ligament strings; the fit needs 2",
+                    path, found);
+    json_decref(root);
+    return s;
+}
+
+static sd_status shift_mc1_attachments(assemble_model *m, const assemble_inputs *in, const assemble_options *opt,
+                                       sd_error *err)
+{
+    m->mc1_shift = opt->mc1_shift;
+    m->mc1_shift_auto = opt->mc1_shift_auto;
+    m->l0_rms_before = m->l0_rms_after = NAN;
+    m->l0_compared = 0;
+    double *l0 = malloc((m->n_lig ? m->n_lig : 1) * sizeof *l0);
+    if (!l0)
+        return sd_fail(err, SD_EFAIL, "out of memory for the ligament lengths");
+    sd_status s = SD_OK;
+    int have = 0;
+    if (in->literature) {
+        sd_error e2;
+        s = read_thesis_l0(in->literature, m->lig, m->n_lig, l0, opt->mc1_shift_auto ? err : &e2);
+        have = !s;
+        if (!opt->mc1_shift_auto)
+            s = SD_OK;     /* only the report's comparison is lost */
+    } else if (opt->mc1_shift_auto) {
+        s = sd_fail(err, SD_EFAIL, "the MC1 attachment shift \"auto\" needs the thesis's ligament lengths (literature.json)");
+    }
+    if (!s && opt->mc1_shift_auto)
+        m->mc1_shift = assemble_fit_mc1_shift(m->lig, l0, m->n_lig, m->reference_pose, &m->l0_rms_before,
+                                              &m->l0_rms_after);
+    else if (!s && have) {
+        m->l0_rms_before = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, NULL);
+        m->l0_rms_after = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, m->mc1_shift, NULL);
+    }
+    if (!s && have)
+        l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, &m->l0_compared);
+    free(l0);
+    if (!s) {
+        for (size_t i = 0; i < m->n_lig; i++)
+            m->lig[i].dist[1] += m->mc1_shift;
+        for (size_t i = 0; i < m->n_mus; i++)
+            m->mus[i].dist[1] += m->mc1_shift;
+    }
+    return s;
+}
+
 sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt, assemble_model *m, sd_error *err)
 {
     memset(m, 0, sizeof *m);
@@ -229,6 +354,8 @@ sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt,
                                   &m->cartilage[b], err);
     for (int b = 0; b < ASM_BONES && !s; b++)   /* x_B = F_B^-1 x_ref */
         s = assemble_read_surface(in->bone[b], xform_inverse(m->frame[b]), &m->bone[b], err);
+    if (!s)
+        s = shift_mc1_attachments(m, in, opt, err);
     if (!s && opt->snap)
         s = snap_ligaments(m, err);
     if (s)
@@ -510,4 +637,15 @@ json_t *assemble_snap_json(const assemble_model *m)
         json_array_append_new(a, e);
     }
     return a;
+}
+
+json_t *assemble_shift_json(const assemble_model *m)
+{
+    json_t *o = json_object();
+    json_object_set_new(o, "mode", json_string(m->mc1_shift_auto ? "auto" : "given"));
+    json_object_set_new(o, "shift_mm", json_real(m->mc1_shift));
+    json_object_set_new(o, "ligaments_compared", json_integer((json_int_t)m->l0_compared));
+    json_object_set_new(o, "l0_rms_vs_thesis_before_mm", isnan(m->l0_rms_before) ? json_null() : json_real(m->l0_rms_before));
+    json_object_set_new(o, "l0_rms_vs_thesis_after_mm", isnan(m->l0_rms_after) ? json_null() : json_real(m->l0_rms_after));
+    return o;
 }

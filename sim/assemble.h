@@ -14,6 +14,17 @@
  *   elements     contact, ligament, muscle constants and the attachment
  *                tables (SPEC §6), integrator constants (SPEC §7.2)
  *
+ * MC1 attachment shift (option): SPEC §6.4 gives the distal attachments in
+ * the thesis's MC1 frame, whose origin is the centroid of the part of MC1
+ * its reference image held; on a subject whose MC1 is longer or shorter
+ * that origin sits elsewhere along the bone, and the same numbers land up
+ * or down the shaft. Every distal point (ligaments and muscles) can be
+ * moved by a length along y_MC1, given, or fitted ("auto") so that the
+ * ligament lengths at the reference pose come nearest the thesis's rest
+ * lengths (Table B.1, data/literature.json ligament_l0_mm) in least
+ * squares. On the phantom (a whole MC1) the fit is -9.4 mm and takes the
+ * lengths from 9.2 mm rms off the thesis's to 2.5 mm.
+ *
  * Optionally (SPEC §4, last bullet) each ligament attachment is snapped to
  * the nearest point of a reference bone: proximal points to the nearest of
  * TZ, MC2, MC3 (all fixed, in the TZ frame), distal points to MC1.
@@ -50,12 +61,15 @@ typedef struct {
     const char *bone[ASM_BONES];    /* reference bone surfaces, reference-image mm */
     const char *constants;          /* data/constants.json */
     const char *ligaments, *muscles;/* data/ligaments.csv, data/muscles.csv */
+    const char *literature;         /* data/literature.json (only for the shift "auto") */
 } assemble_inputs;
 
 typedef struct {
     double gravity;                 /* mm/s^2 along -y of the TZ frame; NAN: the constants' value */
     int snap;                       /* move ligament attachments onto the bones */
     double cartilage_thickness;     /* mm, each layer (the dilation of SPEC §3 step 7) [1.2] */
+    double mc1_shift;               /* mm along y_MC1 added to every distal attachment [0: SPEC as is] */
+    int mc1_shift_auto;             /* fit the shift to Table B.1 instead (see above) */
 } assemble_options;
 
 /* A snapped ligament string: where each end went and how far. */
@@ -83,6 +97,13 @@ typedef struct {
     muscle_params muscle;
     muscle_row *mus;
     size_t n_mus;
+    /* the MC1 attachment shift applied, and the ligament lengths at the
+     * reference pose against Table B.1 (rms over the ligaments found
+     * there, NAN without the table) before and after it */
+    double mc1_shift;
+    int mc1_shift_auto;
+    double l0_rms_before, l0_rms_after;
+    size_t l0_compared;
 } assemble_model;
 
 /* MC1 as a homogeneous cylinder of density rho (kg/m^3), diameter d and
@@ -100,6 +121,14 @@ sd_status assemble_read_pose(const char *path, xform *pose, sd_error *err);
 /* Read a surface (faces required, at most 1 m across, as contact_io.h)
  * and map it by the rigid motion to_body into its body frame. */
 sd_status assemble_read_surface(const char *path, xform to_body, mesh *out, sd_error *err);
+
+/* The shift along y_MC1 that brings the lengths |prox_i - (R (dist_i +
+ * s y) + t)| of the n ligament strings at the reference pose (R, t: MC1 in
+ * TZ) nearest l0[i] in least squares (l0[i] NAN: not compared); *rms_before
+ * and *rms_after at 0 and at the shift. The search covers |s| <= 40 mm (a
+ * scan at 0.25 mm, then golden sections). */
+double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t n, xform pose, double *rms_before,
+                              double *rms_after);
 
 /* Read every input and compute the model. On failure nothing is kept. */
 sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt, assemble_model *m, sd_error *err);
@@ -134,5 +163,8 @@ sd_status assemble_verify(const assemble_model *m, const char *model_path, const
 /* Report figures: parameters, mass and inertia, snapping. */
 json_t *assemble_body_json(const assemble_model *m);
 json_t *assemble_snap_json(const assemble_model *m);
+
+/* The shift applied and the lengths against Table B.1, for the report. */
+json_t *assemble_shift_json(const assemble_model *m);
 
 #endif

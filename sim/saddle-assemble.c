@@ -53,6 +53,13 @@ static void usage(void)
            "  --gravity G          gravity, mm/s^2, along -y of the TZ frame [constants: 0]\n"
            "  --cartilage-thickness MM  each cartilage layer, the dilation of the surfaces (the bones\n"
            "                       meet at a penetration of twice it: the simulations' limit) [1.2]\n"
+           "  --mc1-attachment-shift MM|auto\n"
+           "                       move every distal attachment (ligaments and muscles, MC1 frame)\n"
+           "                       by MM along y_MC1, or by the shift that brings the ligament lengths\n"
+           "                       at the reference pose nearest the thesis's (Table B.1, literature\n"
+           "                       ligament_l0_mm): SPEC §6.4's points are in the thesis's MC1 frame,\n"
+           "                       centred on the part of MC1 its image held [0]\n"
+           "  --literature FILE    the thesis's ligament lengths [DIR/literature.json]\n"
            "  --subject ID         subject name in the model [the name of the folder of --frames]\n"
            "  --snap               move each ligament attachment to the nearest point of the reference\n"
            "                       bones (proximal: nearest of TZ, MC2, MC3; distal: MC1) and report\n"
@@ -107,9 +114,14 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
     json_object_set_new(ri, "constants", json_string(in->constants));
     json_object_set_new(ri, "ligaments", json_string(in->ligaments));
     json_object_set_new(ri, "muscles", json_string(in->muscles));
+    json_object_set_new(ri, "literature", json_string(in->literature));
     json_object_set_new(rp, "subject", json_string(subject));
     json_object_set_new(rp, "gravity_mm_s2", json_real(-m->body.gravity.y));
     json_object_set_new(rp, "snap", json_boolean(opt->snap));
+    if (opt->mc1_shift_auto)
+        json_object_set_new(rp, "mc1_attachment_shift", json_string("auto"));
+    else
+        json_object_set_new(rp, "mc1_attachment_shift", json_real(opt->mc1_shift));
     json_t *cp = contact_params_json(&m->contact);
     json_object_set_new(rp, "contact", cp);
     json_object_set_new(rs, "model", json_string(out_path));
@@ -139,6 +151,7 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
     json_object_set_new(rs, "reference_contact", rc);
     json_object_set_new(rs, "ligaments", json_integer((json_int_t)m->n_lig));
     json_object_set_new(rs, "muscles", json_integer((json_int_t)m->n_mus));
+    json_object_set_new(rs, "mc1_attachment_shift", assemble_shift_json(m));
     if (m->snap)
         json_object_set_new(rs, "snap", assemble_snap_json(m));
     json_object_set(rep, "warnings", warnings);
@@ -148,7 +161,7 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
 int main(int argc, char **argv)
 {
     enum { O_FRAMES = 1, O_POSE_TZ, O_POSE_MC1, O_TZ_CART, O_MC1_CART, O_BONES, O_DATA, O_CONSTANTS, O_GRAVITY, O_THICKNESS,
-           O_SUBJECT, O_SNAP, O_REPORT, O_HELP };
+           O_SHIFT, O_LITERATURE, O_SUBJECT, O_SNAP, O_REPORT, O_HELP };
     static const struct option opts[] = {{"frames", required_argument, 0, O_FRAMES},
                                          {"pose-tz", required_argument, 0, O_POSE_TZ},
                                          {"pose-mc1", required_argument, 0, O_POSE_MC1},
@@ -158,6 +171,8 @@ int main(int argc, char **argv)
                                          {"data", required_argument, 0, O_DATA},
                                          {"constants", required_argument, 0, O_CONSTANTS},
                                          {"gravity", required_argument, 0, O_GRAVITY},
+                                         {"mc1-attachment-shift", required_argument, 0, O_SHIFT},
+                                         {"literature", required_argument, 0, O_LITERATURE},
                                          {"cartilage-thickness", required_argument, 0, O_THICKNESS},
                                          {"subject", required_argument, 0, O_SUBJECT},
                                          {"snap", no_argument, 0, O_SNAP},
@@ -166,8 +181,8 @@ int main(int argc, char **argv)
                                          {0, 0, 0, 0}};
     assemble_inputs in;
     memset(&in, 0, sizeof in);
-    assemble_options opt = {NAN, 0, 1.2};
-    const char *bones_dir = NULL, *data_dir = NULL, *subject = NULL, *report_path = NULL;
+    assemble_options opt = {NAN, 0, 1.2, 0, 0};
+    const char *bones_dir = NULL, *data_dir = NULL, *subject = NULL, *report_path = NULL, *literature = NULL;
     opterr = 0;
     int c;
     while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
@@ -213,6 +228,20 @@ int main(int argc, char **argv)
         case O_SNAP:
             opt.snap = 1;
             break;
+        case O_SHIFT:
+            if (strcmp(optarg, "auto") == 0) {
+                opt.mc1_shift_auto = 1;
+                opt.mc1_shift = 0;
+            } else if (cli_double(optarg, &opt.mc1_shift) || !(fabs(opt.mc1_shift) <= 50)) {
+                return cli_usage(VERB, "--mc1-attachment-shift: expected auto or a length in [-50, 50] mm, got \"%s\"",
+                                 optarg);
+            } else {
+                opt.mc1_shift_auto = 0;
+            }
+            break;
+        case O_LITERATURE:
+            literature = optarg;
+            break;
         case O_REPORT:
             report_path = optarg;
             break;
@@ -234,7 +263,7 @@ int main(int argc, char **argv)
         return cli_usage(VERB, "expected one output, OUT/model.json");
     const char *out_path = argv[optind];
 
-    char bone_paths[ASM_BONES][4096], cpath[4096], lpath[4096], mpath[4096], name[64], out_dir[4096];
+    char bone_paths[ASM_BONES][4096], cpath[4096], lpath[4096], mpath[4096], litpath[4096], name[64], out_dir[4096];
     for (int b = 0; b < ASM_BONES; b++) {
         snprintf(bone_paths[b], sizeof bone_paths[b], "%s/%s.ply", bones_dir, assemble_bone_names[b]);
         in.bone[b] = bone_paths[b];
@@ -244,6 +273,8 @@ int main(int argc, char **argv)
     snprintf(cpath, sizeof cpath, "%s/constants.json", data_dir);
     snprintf(lpath, sizeof lpath, "%s/ligaments.csv", data_dir);
     snprintf(mpath, sizeof mpath, "%s/muscles.csv", data_dir);
+    snprintf(litpath, sizeof litpath, "%s/literature.json", data_dir);
+    in.literature = literature ? literature : litpath;
     if (!in.constants)
         in.constants = cpath;
     in.ligaments = lpath;

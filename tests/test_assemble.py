@@ -26,6 +26,10 @@ the surfaces it names, checked against the phantom's truth.
   and another of the detail image give the same model surfaces to 1e-9.
 - --snap: every attachment on its bone's surface, moved by the exact
   nearest-point distance (brute force here).
+- --mc1-attachment-shift: a given shift moves every distal point (ligaments
+  and muscles) along y_MC1; "auto" equals scipy's least-squares fit of the
+  ligament lengths at the reference pose to Table B.1 (data/literature.json);
+  without those lengths it is an error naming the file.
 - Determinism; bad inputs (a non-rigid frame or pose, a mesh without faces
   or 1 m across, a missing key) exit 3 with one line naming the file and
   leave no model.json; usage errors exit 2.
@@ -425,6 +429,64 @@ def check_bad(inputs):
     check(r.returncode == 0 and "--gravity G" in r.stdout and "[" in r.stdout, "--help: exit 0, defaults shown")
 
 
+def check_shift(inputs):
+    """--mc1-attachment-shift: every distal point (ligaments and muscles)
+    moved along y_MC1; "auto" against an independent fit of the ligament
+    lengths at the reference pose to the thesis's Table B.1."""
+    from scipy.optimize import minimize_scalar
+    _, model, report = assemble(inputs, os.path.join(TMP, "shift-given"), "--mc1-attachment-shift", "-3.25")
+    m, rep = load(model), load(report)
+    lig, mus = read_csv(os.path.join(DATA, "ligaments.csv")), read_csv(os.path.join(DATA, "muscles.csv"))
+    def table(rows, key):
+        return np.array([[float(r["%s_%s_mm" % (key, a)]) for a in "xyz"] for r in rows])
+    want_l, want_m = table(lig, "dist"), table(mus, "dist")
+    got_l = np.array([x["dist"] for x in m["ligaments"]["strings"]])
+    got_m = np.array([x["dist"] for x in m["muscles"]["strings"]])
+    want_l[:, 1] -= 3.25
+    want_m[:, 1] -= 3.25
+    worst = max(np.abs(got_l - want_l).max(), np.abs(got_m - want_m).max())
+    prox_same = np.abs(np.array([x["prox"] for x in m["ligaments"]["strings"]]) - table(lig, "prox")).max()
+    check(worst < 1e-12 and prox_same == 0, "--mc1-attachment-shift -3.25: every distal point (ligaments and "
+          "muscles) 3.25 mm down y_MC1, proximal points unchanged (%.2g)" % worst)
+    sh = rep["summary"]["mc1_attachment_shift"]
+    check(sh["mode"] == "given" and sh["shift_mm"] == -3.25 and sh["ligaments_compared"] == 9
+          and rep["parameters"]["mc1_attachment_shift"] == -3.25, "report: the given shift and 9 ligaments compared")
+
+    _, model, report = assemble(inputs, os.path.join(TMP, "shift-auto"), "--mc1-attachment-shift", "auto")
+    m, sh = load(model), load(report)["summary"]["mc1_attachment_shift"]
+    l0 = load(os.path.join(DATA, "literature.json"))["ligament_l0_mm"]["values"]
+    P = np.asarray(m["reference_pose"])
+    prox, dist = table(lig, "prox"), table(lig, "dist")
+    ref = np.array([l0[r["name"]] for r in lig])
+
+    def rms(y):
+        d = dist + [0, y, 0]
+        return float(np.sqrt(np.mean((np.linalg.norm(prox - apply(P, d), axis=1) - ref) ** 2)))
+    grid = np.arange(-40, 40.001, 0.1)
+    y0 = grid[int(np.argmin([rms(y) for y in grid]))]
+    fit = minimize_scalar(rms, bracket=(y0 - 0.1, y0, y0 + 0.1), tol=1e-12)
+    got = np.array([x["dist"] for x in m["ligaments"]["strings"]])[:, 1] - dist[:, 1]
+    check(abs(sh["shift_mm"] - fit.x) < 1e-5 and np.abs(got - sh["shift_mm"]).max() < 1e-12
+          and abs(sh["l0_rms_vs_thesis_after_mm"] - fit.fun) < 1e-9 and abs(sh["l0_rms_vs_thesis_before_mm"] - rms(0)) < 1e-9
+          and sh["mode"] == "auto",
+          "auto: shift %.4f mm = scipy's least-squares fit %.4f; ligament lengths vs Table B.1 %.2f -> %.2f mm rms"
+          % (sh["shift_mm"], fit.x, sh["l0_rms_vs_thesis_before_mm"], sh["l0_rms_vs_thesis_after_mm"]))
+    check(sh["l0_rms_vs_thesis_after_mm"] < 0.5 * sh["l0_rms_vs_thesis_before_mm"] and -12 < sh["shift_mm"] < -7,
+          "phantom (a whole MC1): the fit moves the attachments 7-12 mm towards the joint and halves the misfit")
+
+    d = os.path.join(TMP, "shift-bad")
+    os.makedirs(d, exist_ok=True)
+    dump({"about": "no lengths"}, os.path.join(d, "literature.json"))
+    r, model, _ = assemble(inputs, os.path.join(d, "out"), "--mc1-attachment-shift", "auto", "--literature",
+                           os.path.join(d, "literature.json"), expect=None)
+    check(r.returncode == 3 and r.stderr.count("\n") == 1 and os.path.join(d, "literature.json") in r.stderr
+          and "ligament_l0_mm" in r.stderr and not os.path.exists(model),
+          "auto without the thesis's lengths: exit 3 naming the file, no model (%s)" % r.stderr.strip())
+    for bad in ("sideways", "60", "nan"):
+        r = st.run("assemble", "--mc1-attachment-shift", bad, "x.json")
+        check(r.returncode == 2 and "--mc1-attachment-shift" in r.stderr, "--mc1-attachment-shift %s: exit 2" % bad)
+
+
 def check_warnings(inputs, truth):
     """MC1's pose moved along TZ's y (distal): the patches part or press too deep."""
     fr = load(inputs["frames"])
@@ -458,6 +520,10 @@ def main():
     m, rep = check_format(model, report)
     check_composition(inputs, model)
     deg, mm = check_truth("pipeline frames and poses", model, truth, 0.3)
+    sh = rep["summary"]["mc1_attachment_shift"]
+    check(sh["mode"] == "given" and sh["shift_mm"] == 0 and
+          [x["dist"] for x in load(model)["ligaments"]["strings"]][3] == [-1.7527, -0.7728, 9.4222],
+          "default: SPEC's attachments as they are (shift 0)")
     check(deg < 1.5 and mm < 1.0, "reference pose %.3f deg, %.3f mm from truth's F_TZ^-1 F_MC1 (the frames' own "
           "errors; within 1.5 deg, 1 mm)" % (deg, mm))
     check_contact(rep, "pipeline")
@@ -494,6 +560,7 @@ def main():
           "--gravity 9810: [0, -9810, 0] mm/s^2 along -y of the TZ frame; --subject")
 
     check_snap(inputs)
+    check_shift(inputs)
     check_warnings(inputs, truth)
     check_bad(inputs)
 

@@ -21,8 +21,16 @@ ok "unchanged files keep their mtime" '[ "$(stat -c %Y $tmp/p/smooth-detail.args
 ok "changed files are rewritten" '[ "$(date -d @$(stat -c %Y $tmp/p/crop.args) +%Y)" != 2000 ]'
 ok "report counts the changes" 'grep -q "\"changed\": 2" $tmp/r.json'
 
+for v in '"auto"' -9.5; do
+    echo "{\"model\": {\"mc1_attachment_shift\": $v}}" > "$tmp/m.json"
+    "$bin/saddle-params" "$tmp/m.json" "$tmp/m"
+    ok "model.mc1_attachment_shift $v reaches saddle-assemble" 'grep -q -- "--mc1-attachment-shift ${v//\"/}" $tmp/m/assemble.args'
+done
+ok "the sample phantom's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/phantom.json" "$tmp/ph" && grep -q -- "--mc1-attachment-shift auto" $tmp/ph/assemble.args'
+
 for bad in '{"surface": {}}' '{"surfaces": {"crop_distance": "4"}}' '{"surfaces": {"reference_box": 2.5}}' \
-           '{"side": "up"}' '{"labels": {"mc4": 5}}' '{"surfaces": {"crop_box": [1, 2]}}' '[1]' '{'; do
+           '{"side": "up"}' '{"labels": {"mc4": 5}}' '{"surfaces": {"crop_box": [1, 2]}}' '[1]' '{' \
+           '{"model": {"mc1_attachment_shift": "up"}}' '{"model": {"mc1_attachment_shift": 51}}'; do
     echo "$bad" > "$tmp/bad.json"
     "$bin/saddle-params" "$tmp/bad.json" "$tmp/q" 2> "$tmp/err"
     rc=$?
