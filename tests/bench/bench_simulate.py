@@ -1,6 +1,7 @@
 """saddle-simulate benchmarks (issue 6 acceptance 6: at least real time):
-flexion (0.5 s), circumduction (4.6 s) and single-APB (0.5 s, a run the
-phantom completes) on the phantom (seed 1), and flexion on opensim-hand
+flexion (0.5 s), circumduction (4.6 s) and single-APB (0.5 s, a gentle
+run) on the phantom (seed 1, with the sample subject's settings of
+data/subjects/phantom.json), and flexion on opensim-hand
 when its subject is in the source tree; models by the pipeline's own
 stages and saddle-equilibrium, built once in SADDLE_TMP/simulate. Runs as
 the pipeline runs them (SPEC §7.2 tolerances, a run stops at its first
@@ -23,8 +24,10 @@ Peers, each the same run with one setting changed:
 Where the motion is not physiological the run ends early and the record
 names say "partial" with the simulated time reached. Everything
 human-readable goes to stderr; stdout carries only records."""
+import filecmp
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -48,6 +51,10 @@ def build_model(work, subject):
         if not os.path.exists(os.path.join(subjects, "phantom", "reference.nii.gz")):
             subprocess.run([B.exe("phantom"), "--seed", "1", os.path.join(subjects, "phantom")], check=True,
                            stdout=subprocess.DEVNULL)
+        # the sample subject's settings, as make all uses them
+        sj = os.path.join(subjects, "phantom", "subject.json")
+        if not os.path.exists(sj) or not filecmp.cmp(os.path.join(SRC, "data", "subjects", "phantom.json"), sj):
+            shutil.copy(os.path.join(SRC, "data", "subjects", "phantom.json"), sj)
     else:
         src = os.path.join(SRC, "subjects", subject)
         if not os.path.exists(os.path.join(src, "reference.nii.gz")):
