@@ -27,7 +27,10 @@ truths computed here, independently of the C code:
   time; a later complete run removes the stale partial file;
 - --help, usage errors (2) and invalid inputs (3: unknown muscle, bad knots,
   unknown override, a broken model) with messages naming the file, and no
-  output.
+  output;
+- SPEC §6.4's attachments on the phantom's whole MC1: flexion tips MC1 out
+  of the joint (caught, t ~ 0.15 s); with saddle-assemble
+  --mc1-attachment-shift auto (the sample subject's setting) it runs on.
 """
 import csv
 import json
@@ -452,7 +455,46 @@ def main():
             print("drift over 0.5 s at the equilibrium: %.3g deg, %.3g mm" % (deg, mm))
             check(deg < 0.01 and mm < 0.005, "drift < 0.01 deg and < 0.005 mm (acceptance 2)")
             check(load(path("drift.json"))["quaternion_norm_drift"] < 1e-9, "|q| drift < 1e-9 over 0.5 s")
+    if eq:
+        check_attachment_shift(model_path, eq, flexion)
     return summary("test_simulate")
+
+
+def check_attachment_shift(model_path, eq, flexion):
+    """The phantom's whole MC1 puts SPEC §6.4's distal attachments mid-shaft:
+    under the flexors MC1 tips out of the joint (t ~ 0.15 s). With the
+    attachments shifted as the sample subject's settings do
+    (--mc1-attachment-shift auto) it stays in the joint."""
+    p = simulate("--duration", "0.3", "--report", path("tip.json"), "--equilibrium", eq, model_path, flexion,
+                 path("tip.csv"))
+    r = load(path("tip.json"))
+    check(p.returncode == 1 and not r["complete"] and "left the joint" in r["problems"][0] and 0.13 < r["sim_s"] < 0.2,
+          "SPEC's attachments on the whole phantom MC1: flexion tips MC1 out of the joint at t = %.3f s (%s)"
+          % (r["sim_s"], r["problems"][0] if r["problems"] else ""))
+    o = os.path.dirname(os.path.dirname(model_path))
+    d = path("shifted")
+    os.makedirs(d, exist_ok=True)
+    sm, seq = os.path.join(d, "model.json"), os.path.join(d, "equilibrium.json")
+    p = st.run("assemble", "--frames", os.path.join(o, "frames.json"), "--pose-tz", os.path.join(o, "poses", "tz.json"),
+               "--pose-mc1", os.path.join(o, "poses", "mc1.json"),
+               "--tz-cartilage", os.path.join(o, "surfaces", "detail", "tz-cartilage.ply"),
+               "--mc1-cartilage", os.path.join(o, "surfaces", "detail", "mc1-cartilage.ply"),
+               "--bones", os.path.join(o, "surfaces", "reference"), "--mc1-attachment-shift", "auto",
+               "--report", os.path.join(d, "report.json"), sm)
+    check(p.returncode == 0, "assemble --mc1-attachment-shift auto: exit 0 (%s)" % p.stderr.strip())
+    if p.returncode:
+        return
+    p = st.run("equilibrium", sm, seq)
+    check(p.returncode == 0, "shifted attachments: a static equilibrium (%s)" % p.stderr.strip())
+    if p.returncode:
+        return
+    p = simulate("--duration", "0.3", "--report", path("shifted.json"), "--equilibrium", seq, sm, flexion,
+                 path("shifted.csv"))
+    r = load(path("shifted.json"))
+    check(p.returncode == 0 and r["complete"] and r["solver"]["max_penetration_mm"] < 2.4
+          and r["final_deg"]["flexion"] < -20,
+          "shifted attachments: flexion runs its 0.3 s in the joint (flexion %.1f deg, deepest penetration %.2f mm)"
+          % (r["final_deg"]["flexion"], r["solver"]["max_penetration_mm"]))
 
 
 if __name__ == "__main__":
