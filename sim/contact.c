@@ -249,6 +249,9 @@ enum { CERT_MAX = 16, EPOCHS = 4 };
 typedef struct {
     float m0;               /* M <= m0 + the element's bound in its epoch (rounded up) */
     float reach;            /* |centroid - c| in the master frame (c: the master box's centre; rounded up) */
+    float slack;            /* min(r, lb[0]) - m0 rounded down (-inf: the list overflowed): while the
+                             * epoch's bound of the element's motion stays below it, no triangle can
+                             * meet the ray, and the lists need not be read */
     uint32_t epoch;         /* id of that epoch (0: none) */
     int32_t n;              /* slave triangles (leaf order) that may come within the radius of the
                              * ray's segment, behind and ahead; -1: more than CERT_MAX, search the tree */
@@ -479,28 +482,141 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     v2d vF[3] = {zero2, zero2, zero2}, vM[3] = {zero2, zero2, zero2}, vcop[3] = {zero2, zero2, zero2}, vfn = zero2,
         varea = zero2, vpen = zero2, vmax = zero2;
     size_t active = 0, tangent = 0, nwarm = 0, ncold = 0;
+    /* the live epochs' ids and motion bounds, at hand for every element */
+    uint32_t eid[EPOCHS] = {0};
+    double esig[EPOCHS] = {0}, ew[EPOCHS] = {0};
+    if (pc)
+        for (int e = 0; e < EPOCHS; e++) {
+            eid[e] = pc->ep[e].id;
+            esig[e] = mo[e].sigma;
+            ew[e] = mo[e].w;
+        }
+    /* Per chunk: (1) from the certificates' heads, the elements that need a
+     * test at all and what test: the first nt triangles of the list, a tree
+     * search under a valid certificate (its list overflowed), a new
+     * certificate, or (no cache) a tree search; (2) pairs of elements with a
+     * single listed triangle, two at a time in the two lanes (each lane the
+     * scalar arithmetic of the transform and of contact_tri_hit2, so the
+     * same bits); (3) the others one by one; (4) the active ones in element
+     * order to the force loop's arrays. */
+    enum { W_LIST, W_TREE, W_RENEW, W_PLAIN, W_DONE };
+    const double R2[9][2] = {{R00, R00}, {R01, R01}, {R02, R02}, {R10, R10}, {R11, R11},
+                             {R12, R12}, {R20, R20}, {R21, R21}, {R22, R22}};
+    const double *ray = S->bvh.ray;
+    const double tmax_test = s * (1 + 1e-12);
     for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
         size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
-        for (size_t i = i0; i < i1; i++) {
-            cert_head *fc = pc ? &pc->head[i] : NULL;
-            int warm = 0, nt = 0;
-            if (fc && fc->epoch) {
-                /* the cheap bound of the motion since the certificate, when its epoch is alive */
-                const uint32_t ep = fc->epoch;
-                const motion *me = &mo[ep % EPOCHS];
-                const double Mb =
-                    pc->ep[ep % EPOCHS].id == ep ? fc->m0 + me->sigma * (fc->reach + g) + me->w : INFINITY;
-                if (Mb < r) {
-                    warm = 1;
-                    const float *lb = pc->lb + CERT_MAX * i;
-                    while (nt < fc->n && lb[nt] <= Mb)
-                        nt++;
-                    if (nt == 0 && fc->n >= 0) {
+        uint32_t wi[CHUNK];
+        int wnt[CHUNK];
+        unsigned char wmode[CHUNK], wok[CHUNK];
+        /* the results of work item w go to the force loop's arrays at w, and
+         * then down to their place among the active ones (na <= w) */
+        size_t nw = 0;
+        if (pc) {
+            for (size_t i = i0; i < i1; i++) {
+                const cert_head *fc = &pc->head[i];
+                const uint32_t ep = fc->epoch, slot = ep % EPOCHS;
+                int nt = 0, mode = W_RENEW;
+                if (ep && eid[slot] == ep) {
+                    /* the cheap bound of the motion since the certificate, its epoch alive */
+                    if (esig[slot] * (fc->reach + g) + ew[slot] < fc->slack) {
                         nwarm++;
                         continue;   /* no slave triangle can meet this ray: inactive */
                     }
+                    const double Mb = fc->m0 + esig[slot] * (fc->reach + g) + ew[slot];
+                    if (Mb < r) {
+                        nwarm++;
+                        if (fc->n < 0) {
+                            mode = W_TREE;
+                        } else {
+                            const float *lb = pc->lb + CERT_MAX * i;
+                            while (nt < fc->n && lb[nt] <= Mb)
+                                nt++;
+                            if (nt == 0)
+                                continue;   /* no slave triangle can meet this ray: inactive */
+                            mode = W_LIST;
+                        }
+                    }
+                }
+                wi[nw] = (uint32_t)i;
+                wnt[nw] = nt;
+                wmode[nw++] = (unsigned char)mode;
+            }
+        } else {
+            for (size_t i = i0; i < i1; i++) {
+                wi[nw] = (uint32_t)i;
+                wnt[nw] = 0;
+                wmode[nw++] = W_PLAIN;
+            }
+        }
+        if (pc && !partial) {
+            size_t pk[CHUNK], np = 0;
+            for (size_t w = 0; w < nw; w++)
+                if (wmode[w] == W_LIST && wnt[w] == 1)
+                    pk[np++] = w;
+            const v2d neps2 = {-1e-9, -1e-9}, heps2 = {1 + 1e-9, 1 + 1e-9};
+            const v2d one2 = {1, 1}, mone2 = {-1, -1}, tm2 = {tmax_test, tmax_test}, s2 = {s, s};
+            v2d Rv[9];
+            for (int k = 0; k < 9; k++)
+                Rv[k] = ld2(R2[k]);
+            for (size_t q = 0; q + 1 < np; q += 2) {
+                const size_t wa = pk[q], wb = pk[q + 1];
+                const double *ea = elem + 8 * (size_t)wi[wa], *eb = elem + 8 * (size_t)wi[wb];
+                const v2d x = {ea[0], eb[0]}, y = {ea[1], eb[1]}, z = {ea[2], eb[2]};
+                const v2d nx = {ea[3], eb[3]}, ny = {ea[4], eb[4]}, nz = {ea[5], eb[5]};
+                const v2d C0 = Rv[0] * x + Rv[1] * y + Rv[2] * z + (v2d){T0, T0};
+                const v2d C1 = Rv[3] * x + Rv[4] * y + Rv[5] * z + (v2d){T1, T1};
+                const v2d C2 = Rv[6] * x + Rv[7] * y + Rv[8] * z + (v2d){T2, T2};
+                const v2d n0 = Rv[0] * nx + Rv[1] * ny + Rv[2] * nz;
+                const v2d n1 = Rv[3] * nx + Rv[4] * ny + Rv[5] * nz;
+                const v2d n2 = Rv[6] * nx + Rv[7] * ny + Rv[8] * nz;
+                const v2d d0 = -n0, d1 = -n1, d2 = -n2;
+                /* contact_tri_hit2 with tmax = s, nothing behind, in both lanes */
+                const uint32_t la = pc->list[CERT_MAX * (size_t)wi[wa]], lb_ = pc->list[CERT_MAX * (size_t)wi[wb]];
+                const double *ta = ray + 12 * (size_t)la, *tb = ray + 12 * (size_t)lb_;
+                const v2d s0 = C0 - (v2d){ta[0], tb[0]}, s1 = C1 - (v2d){ta[1], tb[1]}, s2_ = C2 - (v2d){ta[2], tb[2]};
+                const v2d tnx = {ta[3], tb[3]}, tny = {ta[4], tb[4]}, tnz = {ta[5], tb[5]};
+                const v2d det = d0 * tnx + d1 * tny + d2 * tnz;
+                const v2d tn = -(s0 * tnx + s1 * tny + s2_ * tnz);
+                const v2di pos = det > zero2;
+                const v2d sg = (v2d)((pos & (v2di)one2) | (~pos & (v2di)mone2));
+                const v2d ad = sg * det, st = sg * tn;
+                const v2d q0 = ad * s0 + st * d0, q1 = ad * s1 + st * d1, q2 = ad * s2_ + st * d2;
+                const v2d u = (v2d){ta[6], tb[6]} * q0 + (v2d){ta[7], tb[7]} * q1 + (v2d){ta[8], tb[8]} * q2;
+                const v2d v = (v2d){ta[9], tb[9]} * q0 + (v2d){ta[10], tb[10]} * q1 + (v2d){ta[11], tb[11]} * q2;
+                const v2d lo = neps2 * ad, hi = heps2 * ad;
+                const v2d tt = tn / det;
+                const v2di in = (st > zero2) & (st <= ad * tm2) & ~((u < lo) | (v < lo) | (u + v > hi)) &
+                                (tt > zero2) & (tt <= s2);
+                /* facing (n_e . n_f < 0), else C_e is outside the slave */
+                const double *fa = tfn + 3 * (size_t)la, *fb = tfn + 3 * (size_t)lb_;
+                const v2d cs = n0 * (v2d){fa[0], fb[0]} + n1 * (v2d){fa[1], fb[1]} + n2 * (v2d){fa[2], fb[2]};
+                const v2di ok = in & (cs < zero2);
+                const v2d A = {ea[6], eb[6]};
+                const size_t wl[2] = {wa, wb};
+                for (int l = 0; l < 2; l++) {
+                    const size_t w = wl[l];
+                    wmode[w] = W_DONE;
+                    wok[w] = ok[l] != 0;
+                    apart[w] = 0;
+                    au[w] = tt[l];
+                    aA[w] = A[l];
+                    aC[0][w] = C0[l];
+                    aC[1][w] = C1[l];
+                    aC[2][w] = C2[l];
+                    an[0][w] = n0[l];
+                    an[1][w] = n1[l];
+                    an[2][w] = n2[l];
                 }
             }
+        }
+        for (size_t w = 0; w < nw; w++) {
+            const int mode = wmode[w];
+            if (mode == W_DONE)
+                continue;
+            wok[w] = 0;
+            const size_t i = wi[w];
+            const int nt = wnt[w];
             const double *e = elem + 8 * i;
             const double L = partial ? e[7] : 0;
             double C[3], n[3], d[3];
@@ -514,13 +630,10 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             d[1] = -n[1];
             d[2] = -n[2];
             contact_hit2 h = {s, -L, -1, -1, UINT32_MAX, UINT32_MAX};
-            if (warm && fc->n > 0) {
-                nwarm++;
+            if (mode == W_LIST) {
                 contact_tri_list2(&S->bvh, pc->list + CERT_MAX * i, nt, C, d, &h);
-            } else if (warm) {
-                nwarm++;
-                contact_bvh_ray2(&S->bvh, C, d, &h);
-            } else if (fc) {
+            } else if (mode == W_RENEW) {
+                cert_head *fc = &pc->head[i];
                 ncold++;
                 uint32_t x[CERT_MAX];
                 double lb[CERT_MAX];
@@ -530,6 +643,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 fc->epoch = pc->ep[pc->cur].id;
                 fc->m0 = float_up(mo[pc->cur].sigma * (fc->reach + g) + mo[pc->cur].w);
                 fc->n = nx;
+                fc->slack = -INFINITY;
                 if (nx >= 0) {
                     contact_tri_list2(&S->bvh, x, nx, C, d, &h);
                     /* the hits first: later tests then stop at their distances (the order never
@@ -561,11 +675,12 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                         th[j] = f;
                         lx[j] = x[q];
                     }
+                    fc->slack = float_down((nx > 0 && th[0] < r ? th[0] : r) - (double)fc->m0);
                 } else {
                     contact_bvh_ray2(&S->bvh, C, d, &h);
                 }
             } else {
-                contact_bvh_ray2(&S->bvh, C, d, &h);
+                contact_bvh_ray2(&S->bvh, C, d, &h);    /* W_TREE, W_PLAIN */
             }
             if (el) {
                 contact_element *E = &el[Ms->elem_face[i]];
@@ -596,7 +711,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             int part = 0;
             /* |u_i - u| <= r_e tan(theta), cos theta = -cs: all three vertices penetrate when
              * u >= r_e tan(theta), none when u <= -r_e tan(theta); else look */
-            const int near_edge = u * u * cs * cs < e[7] * e[7] * (1 - cs * cs);
+            const int near_edge = (u <= 0 || partial) && u * u * cs * cs < e[7] * e[7] * (1 - cs * cs);
             if (u <= 0 && !near_edge)
                 continue;
             if (partial && near_edge) {
@@ -619,13 +734,27 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                     part = 1;
                 }
             }
-            ai[na] = i;
-            apart[na] = part;
-            au[na] = u;
-            aA[na] = A;
+            wok[w] = 1;
+            apart[w] = part;
+            au[w] = u;
+            aA[w] = A;
             for (int q = 0; q < 3; q++) {
-                aC[q][na] = C[q];
-                an[q][na] = n[q];
+                aC[q][w] = C[q];
+                an[q][w] = n[q];
+            }
+        }
+        for (size_t w = 0; w < nw; w++) {
+            if (!wok[w])
+                continue;
+            ai[na] = wi[w];
+            if (na < w) {
+                apart[na] = apart[w];
+                au[na] = au[w];
+                aA[na] = aA[w];
+                for (int q = 0; q < 3; q++) {
+                    aC[q][na] = aC[q][w];
+                    an[q][na] = an[q][w];
+                }
             }
             na++;
         }
