@@ -845,6 +845,25 @@ static void test_cgal(void)
     printf("   on two threads (radius 0.1 mm): %zu of %zu bit-identical, %.1f%% by the cache\n", same3, steps,
            100.0 * (double)warm / (double)(warm + cold));
     CHECK(same3 == steps && warm > cold);
+    /* again and again at one pose (the elements in contact each with one
+     * listed triangle: the pass takes them two at a time) */
+    p.partial_elements = 0;
+    contact_cache *cache4;
+    CHECK(contact_cache_new(s_mc, s_tz, 0.05, &cache4, &err) == SD_OK);
+    size_t same4 = 0, active4 = 0;
+    for (int k = 0; k < 4; k++) {
+        contact_result r0, r1, p0[2], p1[2];
+        p.mu = k < 2 ? 0.01 : 0;    /* the force loop with and without friction */
+        contact_eval(s_mc, s_tz, &p, &w, NULL, &r0, p0);
+        contact_eval(s_mc, s_tz, &p, &w, cache4, &r1, p1);
+        same4 += memcmp(&r0, &r1, sizeof r0) == 0 && memcmp(p0, p1, sizeof p0) == 0;
+        active4 = r0.active;
+    }
+    contact_cache_stats(cache4, &warm, &cold);
+    printf("   at one pose, 4 times: %zu of 4 bit-identical (%zu active elements; %zu cached, %zu searched)\n", same4,
+           active4, warm, cold);
+    CHECK(same4 == 4 && active4 > 100 && warm > 2 * cold);
+    contact_cache_free(cache4);
     contact_cache_free(cache3);
     contact_cache_free(cache);
     contact_cache_free(cache2);
