@@ -305,26 +305,21 @@ static sd_status shift_mc1_attachments(assemble_model *m, const assemble_inputs 
     double *l0 = malloc((m->n_lig ? m->n_lig : 1) * sizeof *l0);
     if (!l0)
         return sd_fail(err, SD_EFAIL, "out of memory for the ligament lengths");
-    sd_status s = SD_OK;
-    int have = 0;
-    if (in->literature) {
-        sd_error e2;
-        s = read_thesis_l0(in->literature, m->lig, m->n_lig, l0, opt->mc1_shift_auto ? err : &e2);
-        have = !s;
-        if (!opt->mc1_shift_auto)
-            s = SD_OK;     /* only the report's comparison is lost */
-    } else if (opt->mc1_shift_auto) {
-        s = sd_fail(err, SD_EFAIL, "the MC1 attachment shift \"auto\" needs the thesis's ligament lengths (literature.json)");
-    }
-    if (!s && opt->mc1_shift_auto)
-        m->mc1_shift = assemble_fit_mc1_shift(m->lig, l0, m->n_lig, m->reference_pose, &m->l0_rms_before,
-                                              &m->l0_rms_after);
-    else if (!s && have) {
-        m->l0_rms_before = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, NULL);
+    /* the thesis's lengths: needed for "auto", else only compared with in the report */
+    sd_error e2;
+    sd_status s = in->literature ? read_thesis_l0(in->literature, m->lig, m->n_lig, l0, opt->mc1_shift_auto ? err : &e2)
+                                 : sd_fail(opt->mc1_shift_auto ? err : &e2, SD_EFAIL,
+                                           "the MC1 attachment shift \"auto\" needs the thesis's ligament lengths "
+                                           "(literature.json)");
+    if (!s) {
+        if (opt->mc1_shift_auto)
+            m->mc1_shift = assemble_fit_mc1_shift(m->lig, l0, m->n_lig, m->reference_pose, &m->l0_rms_before,
+                                                  &m->l0_rms_after);
+        m->l0_rms_before = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, &m->l0_compared);
         m->l0_rms_after = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, m->mc1_shift, NULL);
+    } else if (!opt->mc1_shift_auto) {
+        s = SD_OK;
     }
-    if (!s && have)
-        l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, &m->l0_compared);
     free(l0);
     if (!s) {
         for (size_t i = 0; i < m->n_lig; i++)
