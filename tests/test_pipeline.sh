@@ -108,5 +108,12 @@ ok "no output of the failed stage is left" '[ ! -e $tmp/out/bad/volumes/detail.n
 pipe status > "$tmp/status" 2>&1
 ok "status names the failed stage" 'grep -q "^bad detail-ingest failed" $tmp/status'
 
+# With no subject at all, make all first makes the sample phantom, with its settings.
+make --no-print-directory -C "$src" -f pipeline/Makefile BIN="$bin" SUBJECTS="$tmp/empty" OUT="$tmp/out-samples" \
+    SHARED="$tmp/no-shared" samples > "$tmp/log7" 2>&1
+ok "samples: the phantom is made with data/subjects/phantom.json as its subject.json" \
+   '[ -s $tmp/empty/phantom/truth.json ] && cmp -s $src/data/subjects/phantom.json $tmp/empty/phantom/subject.json'
+ok "samples: no real-anatomy subject without ../shared" '[ ! -e $tmp/empty/opensim-hand ]'
+
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]
