@@ -229,14 +229,12 @@ static double l0_rms(const ligament_row *lig, const double *l0, size_t n, xform 
     return k ? sqrt(ss / (double)k) : NAN;
 }
 
-double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t n, xform pose, double *rms_before,
-                              double *rms_after)
+double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t n, xform pose)
 {
-    *rms_before = l0_rms(lig, l0, n, pose, 0, NULL);
     /* a scan, then golden sections about its best point: the sum of squares
      * is smooth but need not be convex over the range */
     const double h = 0.25;
-    double best = 0, fbest = *rms_before;
+    double best = 0, fbest = l0_rms(lig, l0, n, pose, 0, NULL);
     for (double x = -40; x <= 40 + 1e-9; x += h) {
         double f = l0_rms(lig, l0, n, pose, x, NULL);
         if (f < fbest) {
@@ -258,13 +256,8 @@ double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t 
             fd = l0_rms(lig, l0, n, pose, d, NULL);
         }
     }
-    double x = 0.5 * (a + b), fx = l0_rms(lig, l0, n, pose, x, NULL);
-    if (!(fx <= fbest)) {
-        x = best;
-        fx = fbest;
-    }
-    *rms_after = fx;
-    return x;
+    double x = 0.5 * (a + b);
+    return l0_rms(lig, l0, n, pose, x, NULL) <= fbest ? x : best;
 }
 
 /* Table B.1's rest length of each ligament string (NAN where the table has
@@ -313,8 +306,7 @@ static sd_status shift_mc1_attachments(assemble_model *m, const assemble_inputs 
                                            "(literature.json)");
     if (!s) {
         if (opt->mc1_shift_auto)
-            m->mc1_shift = assemble_fit_mc1_shift(m->lig, l0, m->n_lig, m->reference_pose, &m->l0_rms_before,
-                                                  &m->l0_rms_after);
+            m->mc1_shift = assemble_fit_mc1_shift(m->lig, l0, m->n_lig, m->reference_pose);
         m->l0_rms_before = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, &m->l0_compared);
         m->l0_rms_after = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, m->mc1_shift, NULL);
     } else if (!opt->mc1_shift_auto) {

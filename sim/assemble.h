@@ -124,11 +124,9 @@ sd_status assemble_read_surface(const char *path, xform to_body, mesh *out, sd_e
 
 /* The shift along y_MC1 that brings the lengths |prox_i - (R (dist_i +
  * s y) + t)| of the n ligament strings at the reference pose (R, t: MC1 in
- * TZ) nearest l0[i] in least squares (l0[i] NAN: not compared); *rms_before
- * and *rms_after at 0 and at the shift. The search covers |s| <= 40 mm (a
- * scan at 0.25 mm, then golden sections). */
-double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t n, xform pose, double *rms_before,
-                              double *rms_after);
+ * TZ) nearest l0[i] in least squares (l0[i] NAN: not compared). The search
+ * covers |s| <= 40 mm (a scan at 0.25 mm, then golden sections). */
+double assemble_fit_mc1_shift(const ligament_row *lig, const double *l0, size_t n, xform pose);
 
 /* Read every input and compute the model. On failure nothing is kept. */
 sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt, assemble_model *m, sd_error *err);

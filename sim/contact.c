@@ -519,11 +519,12 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 int nt = 0, mode = W_RENEW;
                 if (ep && eid[slot] == ep) {
                     /* the cheap bound of the motion since the certificate, its epoch alive */
-                    if (esig[slot] * (fc->reach + g) + ew[slot] < fc->slack) {
+                    const double turn = esig[slot] * (fc->reach + g);
+                    if (turn + ew[slot] < fc->slack) {
                         nwarm++;
                         continue;   /* no slave triangle can meet this ray: inactive */
                     }
-                    const double Mb = fc->m0 + esig[slot] * (fc->reach + g) + ew[slot];
+                    const double Mb = fc->m0 + turn + ew[slot];
                     if (Mb < r) {
                         nwarm++;
                         if (fc->n < 0) {

@@ -196,9 +196,9 @@ static int output(long k, double t, const rigid_state *s, void *user)
         r->max_penetration = c->max_pen;
     int stop = 0;
     /* beyond both layers the bones meet (penetration beyond 2h alone is the law's tangent line) */
-    double depth = m->cartilage_depth > 0 ? m->cartilage_depth : 2 * m->contact.h;
-    if (m->contact_on && c->max_pen > depth && !run->seen_penetration) {
-        problem(run, "penetration %.3g mm beyond the cartilage (both layers: %.3g mm)", t, c->max_pen, depth);
+    if (m->contact_on && c->max_pen > m->cartilage_depth && !run->seen_penetration) {
+        problem(run, "penetration %.3g mm beyond the cartilage (both layers: %.3g mm)", t, c->max_pen,
+                m->cartilage_depth);
         run->seen_penetration = stop = 1;
     }
     if (m->contact_on && c->active == 0 && r->final_offset > run->o->leave_distance && !run->seen_left) {
