@@ -73,6 +73,8 @@ sd_status contact_params_check(const contact_params *p, sd_error *err)
         return sd_fail(err, SD_EUSAGE, "search distance must be positive");
     if (p->partial_elements != 0 && p->partial_elements != 1)
         return sd_fail(err, SD_EUSAGE, "partial_elements must be 0 or 1");
+    if (p->lanes != 0 && p->lanes != 2 && p->lanes != 4)
+        return sd_fail(err, SD_EUSAGE, "lanes must be 0, 2 or 4");
     if (p->mode != CONTACT_TWO_PASS && p->mode != CONTACT_MC1_MASTER && p->mode != CONTACT_TZ_MASTER)
         return sd_fail(err, SD_EUSAGE, "unknown contact mode");
     return SD_OK;
@@ -183,17 +185,6 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
     return SD_OK;
 }
 
-/* Two doubles in one register (GCC/Clang vector extension: SSE2 on
- * x86-64, each lane IEEE arithmetic as in scalar code). */
-typedef double v2d __attribute__((vector_size(16)));
-typedef long long v2di __attribute__((vector_size(16)));
-static inline v2d ld2(const double *p)
-{
-    v2d v;
-    memcpy(&v, p, sizeof v);
-    return v;
-}
-
 /* The kinematics of one pass, all in the slave frame. */
 typedef struct {
     mat3 R;                 /* slave <- master: x_S = R x_M + t */
@@ -242,17 +233,13 @@ static int pass_may_touch(const contact_surface *Ms, const contact_surface *S, c
  * the bound when the certificate was made. A new epoch starts when the
  * newest has seen a motion of r / EPOCHS; EPOCHS are alive at a time, so
  * that certificates stay valid until their own bound runs out (renewed
- * gradually, not all at once), and m0 is small. The certificates' heads
- * (checked for every element) are apart from their lists (read only for
- * elements near the slave). */
+ * gradually, not all at once), and m0 is small. What is checked for
+ * every element (epoch, reach, slack: one array each, read LANES at a
+ * time) is apart from the rest of a certificate (read only for elements
+ * near the slave). */
 enum { CERT_MAX = 16, EPOCHS = 4 };
 typedef struct {
     float m0;               /* M <= m0 + the element's bound in its epoch (rounded up) */
-    float reach;            /* |centroid - c| in the master frame (c: the master box's centre; rounded up) */
-    float slack;            /* min(r, lb[0]) - m0 rounded down (-inf: the list overflowed): while the
-                             * epoch's bound of the element's motion stays below it, no triangle can
-                             * meet the ray, and the lists need not be read */
-    uint32_t epoch;         /* id of that epoch (0: none) */
     int32_t n;              /* slave triangles (leaf order) that may come within the radius of the
                              * ray's segment, behind and ahead; -1: more than CERT_MAX, search the tree */
 } cert_head;
@@ -270,6 +257,12 @@ typedef struct {
     uint32_t next_id;
     double search, back;    /* the segments the certificates cover: ahead, most behind */
     size_t ne;
+    uint32_t *epoch;        /* per element: the id of its certificate's epoch (0: none) */
+    float *reach;           /* per element: |centroid - c| in the master frame (c: the master box's centre;
+                             * rounded up) */
+    float *slack;           /* per element: min(r, lb[0]) - m0 rounded down (-inf: the list overflowed):
+                             * while the epoch's bound of the element's motion stays below it, no triangle
+                             * can meet the ray, and the rest need not be read */
     cert_head *head;
     uint32_t *list;         /* CERT_MAX per element */
     float *lb;              /* CERT_MAX per element, ascending with list (rounded down): triangle list[k]
@@ -397,16 +390,63 @@ static inline double positive_part(const double *o, const double u[3], double A,
     return U;
 }
 
-/* Two doubles at a time: -ln(1 - x) by the series of contact_neg_log1m_z
- * (contact_law.h), the same operations in each lane. */
-static inline v2d neg_log1m_z2(v2d z)
+/* What the data-parallel loops of contact_lanes.h read and write. */
+enum { W_LIST, W_TREE, W_RENEW, W_PLAIN, W_DONE };     /* a work item's test: see run_pass_body */
+enum { SLOTS = 4, SUM_N = 13 };     /* sums: F, M, sum F_n C_k (3 each), F_n, area, A u; then max u */
+typedef struct {
+    double R[9], T[3];      /* slave <- master */
+    double s, tmax_test;    /* the search distance; tmax of the ray test */
+    const double *elem, *ray, *tfn;
+    const uint32_t *list;   /* the certificates' lists, CERT_MAX per element */
+} lane_rays;
+typedef struct {
+    double *u, *A, *C[3], *n[3];    /* per active element (or work item): u, A_k, C_e, n_e (slave frame) */
+} lane_active;
+typedef struct {
+    const uint32_t *wi;     /* a chunk's work items: their elements */
+    unsigned char *wmode, *wok;
+    int *apart;
+    double *au, *aA, *aC[3], *an[3];
+} lane_items;
+typedef struct {
+    const uint32_t *epoch;  /* pass_cache's arrays */
+    const float *reach, *slack;
+    uint32_t eid[EPOCHS];   /* the live epochs' ids (0: none) and bounds of the motion since */
+    double esig[EPOCHS], ew[EPOCHS];
+    double g;               /* the segments' longest reach */
+} lane_heads;
+typedef struct {
+    int nonlinear, moving;
+    double c, h, tangent_fraction, lambda, damping, sign;
+    double a[3], w[3], b[3], ref[3];    /* pass_kin's velocity field and moment reference */
+} lane_force;
+
+#define LANES 2
+#define LANE_TARGET
+#include "contact_lanes.h"
+#undef LANES
+#undef LANE_TARGET
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define CONTACT_AVX2 1
+#define LANES 4
+#define LANE_TARGET __attribute__((target("avx2")))
+#include "contact_lanes.h"
+#undef LANES
+#undef LANE_TARGET
+#endif
+
+/* The lanes a pass uses: p->lanes if this processor has them, else the
+ * widest it has. */
+static int pass_lanes(const contact_params *p)
 {
-    v2d w = z * z, w2 = w * w, w4 = w2 * w2, w8 = w4 * w4;
-    v2d q0 = 1 + w * (1.0 / 3), q1 = 1.0 / 5 + w * (1.0 / 7), q2 = 1.0 / 9 + w * (1.0 / 11),
-        q3 = 1.0 / 13 + w * (1.0 / 15);
-    v2d q4 = 1.0 / 17 + w * (1.0 / 19), q5 = (v2d){1.0 / 21, 1.0 / 21};
-    v2d r0 = q0 + q1 * w2, r1 = q2 + q3 * w2, r2 = q4 + q5 * w2;
-    return 2 * z * ((r0 + r1 * w4) + r2 * w8);
+#ifdef CONTACT_AVX2
+    if (p->lanes != 2 && __builtin_cpu_supports("avx2"))
+        return 4;
+#else
+    (void)p;
+#endif
+    return 2;
 }
 
 /* The body of a pass; inlined into run_pass_fast (no details: the hot
@@ -474,23 +514,33 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * The active elements go to arrays (one per quantity, one slot of
      * padding), which the force loop without friction takes two at a time. */
     enum { CHUNK = 128 };
-    size_t ai[CHUNK + 1];
-    int apart[CHUNK + 1];
-    double au[CHUNK + 1], aA[CHUNK + 1], aC[3][CHUNK + 1], an[3][CHUNK + 1];
+    size_t ai[CHUNK + SLOTS];
+    int apart[CHUNK + SLOTS];
+    double au[CHUNK + SLOTS], aA[CHUNK + SLOTS], aC[3][CHUNK + SLOTS], an[3][CHUNK + SLOTS];
     double F[3] = {0, 0, 0}, M[3] = {0, 0, 0}, cop[3] = {0, 0, 0}, fn_sum = 0, area = 0, pen_area = 0, max_pen = 0;
-    const v2d zero2 = {0, 0};
-    v2d vF[3] = {zero2, zero2, zero2}, vM[3] = {zero2, zero2, zero2}, vcop[3] = {zero2, zero2, zero2}, vfn = zero2,
-        varea = zero2, vpen = zero2, vmax = zero2;
+    double sum[SUM_N][SLOTS] = {{0}};     /* the force loop's slots without friction */
+    const int lanes = pass_lanes(p);
+    const lane_rays lr = {{R00, R01, R02, R10, R11, R12, R20, R21, R22}, {T0, T1, T2}, s, s * (1 + 1e-12),
+                          Ms->elem, S->bvh.ray, S->tfn, pc ? pc->list : NULL};
+    lane_active act = {au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
+    const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
+                           {refx, refy, refz}};
     size_t active = 0, tangent = 0, nwarm = 0, ncold = 0;
     /* the live epochs' ids and motion bounds, at hand for every element */
     uint32_t eid[EPOCHS] = {0};
     double esig[EPOCHS] = {0}, ew[EPOCHS] = {0};
-    if (pc)
+    lane_heads lh = {0};
+    if (pc) {
         for (int e = 0; e < EPOCHS; e++) {
             eid[e] = pc->ep[e].id;
             esig[e] = mo[e].sigma;
             ew[e] = mo[e].w;
         }
+        lh = (lane_heads){.epoch = pc->epoch, .reach = pc->reach, .slack = pc->slack, .g = g};
+        memcpy(lh.eid, eid, sizeof eid);
+        memcpy(lh.esig, esig, sizeof esig);
+        memcpy(lh.ew, ew, sizeof ew);
+    }
     /* Per chunk: (1) from the certificates' heads, the elements that need a
      * test at all and what test: the first nt triangles of the list, a tree
      * search under a valid certificate (its list overflowed), a new
@@ -499,11 +549,6 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * scalar arithmetic of the transform and of contact_tri_hit2, so the
      * same bits); (3) the others one by one; (4) the active ones in element
      * order to the force loop's arrays. */
-    enum { W_LIST, W_TREE, W_RENEW, W_PLAIN, W_DONE };
-    const double R2[9][2] = {{R00, R00}, {R01, R01}, {R02, R02}, {R10, R10}, {R11, R11},
-                             {R12, R12}, {R20, R20}, {R21, R21}, {R22, R22}};
-    const double *ray = S->bvh.ray;
-    const double tmax_test = s * (1 + 1e-12);
     for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
         size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
         uint32_t wi[CHUNK];
@@ -513,30 +558,44 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
          * then down to their place among the active ones (na <= w) */
         size_t nw = 0;
         if (pc) {
-            for (size_t i = i0; i < i1; i++) {
+            /* the elements that the cheap bound of the motion since their certificates leaves
+             * (head_keep, then the chunk's tail alike), with that bound */
+            uint32_t keep[CHUNK];
+            double kb[CHUNK];
+            size_t nv = (i1 - i0) / (size_t)lanes * (size_t)lanes, nk;
+#ifdef CONTACT_AVX2
+            if (lanes == 4)
+                nk = head_keep_x4(&lh, i0, nv, keep, kb);
+            else
+#endif
+                nk = head_keep_x2(&lh, i0, nv, keep, kb);
+            nwarm += nv - nk;
+            for (size_t i = i0 + nv; i < i1; i++) {
+                const uint32_t ep = pc->epoch[i], slot = ep % EPOCHS;
+                const double b = ep && eid[slot] == ep ? esig[slot] * (pc->reach[i] + g) + ew[slot] : INFINITY;
+                if (b < pc->slack[i]) {
+                    nwarm++;
+                    continue;   /* no slave triangle can meet this ray: inactive */
+                }
+                keep[nk] = (uint32_t)i;
+                kb[nk++] = b;
+            }
+            for (size_t x = 0; x < nk; x++) {
+                const size_t i = keep[x];
                 const cert_head *fc = &pc->head[i];
-                const uint32_t ep = fc->epoch, slot = ep % EPOCHS;
-                int nt = 0, mode = W_RENEW;
-                if (ep && eid[slot] == ep) {
-                    /* the cheap bound of the motion since the certificate, its epoch alive */
-                    const double turn = esig[slot] * (fc->reach + g);
-                    if (turn + ew[slot] < fc->slack) {
-                        nwarm++;
-                        continue;   /* no slave triangle can meet this ray: inactive */
-                    }
-                    const double Mb = fc->m0 + turn + ew[slot];
-                    if (Mb < r) {
-                        nwarm++;
-                        if (fc->n < 0) {
-                            mode = W_TREE;
-                        } else {
-                            const float *lb = pc->lb + CERT_MAX * i;
-                            while (nt < fc->n && lb[nt] <= Mb)
-                                nt++;
-                            if (nt == 0)
-                                continue;   /* no slave triangle can meet this ray: inactive */
-                            mode = W_LIST;
-                        }
+                int nt = 0, mode = W_RENEW;     /* the epoch gone, or the motion beyond the radius */
+                const double Mb = fc->m0 + kb[x];
+                if (Mb < r) {
+                    nwarm++;
+                    if (fc->n < 0) {
+                        mode = W_TREE;
+                    } else {
+                        const float *lb = pc->lb + CERT_MAX * i;
+                        while (nt < fc->n && lb[nt] <= Mb)
+                            nt++;
+                        if (nt == 0)
+                            continue;   /* no slave triangle can meet this ray: inactive */
+                        mode = W_LIST;
                     }
                 }
                 wi[nw] = (uint32_t)i;
@@ -555,61 +614,13 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             for (size_t w = 0; w < nw; w++)
                 if (wmode[w] == W_LIST && wnt[w] == 1)
                     pk[np++] = w;
-            const v2d neps2 = {-1e-9, -1e-9}, heps2 = {1 + 1e-9, 1 + 1e-9};
-            const v2d one2 = {1, 1}, mone2 = {-1, -1}, tm2 = {tmax_test, tmax_test}, s2 = {s, s};
-            v2d Rv[9];
-            for (int k = 0; k < 9; k++)
-                Rv[k] = ld2(R2[k]);
-            for (size_t q = 0; q + 1 < np; q += 2) {
-                const size_t wa = pk[q], wb = pk[q + 1];
-                const double *ea = elem + 8 * (size_t)wi[wa], *eb = elem + 8 * (size_t)wi[wb];
-                const v2d x = {ea[0], eb[0]}, y = {ea[1], eb[1]}, z = {ea[2], eb[2]};
-                const v2d nx = {ea[3], eb[3]}, ny = {ea[4], eb[4]}, nz = {ea[5], eb[5]};
-                const v2d C0 = Rv[0] * x + Rv[1] * y + Rv[2] * z + (v2d){T0, T0};
-                const v2d C1 = Rv[3] * x + Rv[4] * y + Rv[5] * z + (v2d){T1, T1};
-                const v2d C2 = Rv[6] * x + Rv[7] * y + Rv[8] * z + (v2d){T2, T2};
-                const v2d n0 = Rv[0] * nx + Rv[1] * ny + Rv[2] * nz;
-                const v2d n1 = Rv[3] * nx + Rv[4] * ny + Rv[5] * nz;
-                const v2d n2 = Rv[6] * nx + Rv[7] * ny + Rv[8] * nz;
-                const v2d d0 = -n0, d1 = -n1, d2 = -n2;
-                /* contact_tri_hit2 with tmax = s, nothing behind, in both lanes */
-                const uint32_t la = pc->list[CERT_MAX * (size_t)wi[wa]], lb_ = pc->list[CERT_MAX * (size_t)wi[wb]];
-                const double *ta = ray + 12 * (size_t)la, *tb = ray + 12 * (size_t)lb_;
-                const v2d s0 = C0 - (v2d){ta[0], tb[0]}, s1 = C1 - (v2d){ta[1], tb[1]}, s2_ = C2 - (v2d){ta[2], tb[2]};
-                const v2d tnx = {ta[3], tb[3]}, tny = {ta[4], tb[4]}, tnz = {ta[5], tb[5]};
-                const v2d det = d0 * tnx + d1 * tny + d2 * tnz;
-                const v2d tn = -(s0 * tnx + s1 * tny + s2_ * tnz);
-                const v2di pos = det > zero2;
-                const v2d sg = (v2d)((pos & (v2di)one2) | (~pos & (v2di)mone2));
-                const v2d ad = sg * det, st = sg * tn;
-                const v2d q0 = ad * s0 + st * d0, q1 = ad * s1 + st * d1, q2 = ad * s2_ + st * d2;
-                const v2d u = (v2d){ta[6], tb[6]} * q0 + (v2d){ta[7], tb[7]} * q1 + (v2d){ta[8], tb[8]} * q2;
-                const v2d v = (v2d){ta[9], tb[9]} * q0 + (v2d){ta[10], tb[10]} * q1 + (v2d){ta[11], tb[11]} * q2;
-                const v2d lo = neps2 * ad, hi = heps2 * ad;
-                const v2d tt = tn / det;
-                const v2di in = (st > zero2) & (st <= ad * tm2) & ~((u < lo) | (v < lo) | (u + v > hi)) &
-                                (tt > zero2) & (tt <= s2);
-                /* facing (n_e . n_f < 0), else C_e is outside the slave */
-                const double *fa = tfn + 3 * (size_t)la, *fb = tfn + 3 * (size_t)lb_;
-                const v2d cs = n0 * (v2d){fa[0], fb[0]} + n1 * (v2d){fa[1], fb[1]} + n2 * (v2d){fa[2], fb[2]};
-                const v2di ok = in & (cs < zero2);
-                const v2d A = {ea[6], eb[6]};
-                const size_t wl[2] = {wa, wb};
-                for (int l = 0; l < 2; l++) {
-                    const size_t w = wl[l];
-                    wmode[w] = W_DONE;
-                    wok[w] = ok[l] != 0;
-                    apart[w] = 0;
-                    au[w] = tt[l];
-                    aA[w] = A[l];
-                    aC[0][w] = C0[l];
-                    aC[1][w] = C1[l];
-                    aC[2][w] = C2[l];
-                    an[0][w] = n0[l];
-                    an[1][w] = n1[l];
-                    an[2][w] = n2[l];
-                }
-            }
+            lane_items it = {wi, wmode, wok, apart, au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
+            size_t q = 0;
+#ifdef CONTACT_AVX2
+            if (lanes == 4)
+                q = hit_single_x4(&lr, pk, np, &it);
+#endif
+            hit_single_x2(&lr, pk + q, np - q, &it);   /* an odd one left goes through the scalar test */
         }
         for (size_t w = 0; w < nw; w++) {
             const int mode = wmode[w];
@@ -641,10 +652,10 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 /* the whole segment, from L behind the centroid to s ahead */
                 double ob[3] = {C[0] - L * d[0], C[1] - L * d[1], C[2] - L * d[2]};
                 int nx = contact_bvh_near_lb(&S->bvh, ob, d, s + L, r, x, lb, CERT_MAX);
-                fc->epoch = pc->ep[pc->cur].id;
-                fc->m0 = float_up(mo[pc->cur].sigma * (fc->reach + g) + mo[pc->cur].w);
+                pc->epoch[i] = pc->ep[pc->cur].id;
+                fc->m0 = float_up(mo[pc->cur].sigma * (pc->reach[i] + g) + mo[pc->cur].w);
                 fc->n = nx;
-                fc->slack = -INFINITY;
+                pc->slack[i] = -INFINITY;
                 if (nx >= 0) {
                     contact_tri_list2(&S->bvh, x, nx, C, d, &h);
                     /* the hits first: later tests then stop at their distances (the order never
@@ -676,7 +687,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                         th[j] = f;
                         lx[j] = x[q];
                     }
-                    fc->slack = float_down((nx > 0 && th[0] < r ? th[0] : r) - (double)fc->m0);
+                    pc->slack[i] = float_down((nx > 0 && th[0] < r ? th[0] : r) - (double)fc->m0);
                 } else {
                     contact_bvh_ray2(&S->bvh, C, d, &h);
                 }
@@ -759,75 +770,35 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             }
             na++;
         }
-        int tn[CHUNK + 1];
+        int tn[CHUNK + SLOTS];
         if (!(mu > 0)) {
-            /* no friction: two elements at a time, each lane exactly the
-             * scalar arithmetic; the sums run in two lanes, added at the end */
-            if (na & 1) {   /* a padding element that adds zeros */
-                au[na] = aA[na] = 0;
+            /* no friction: the lanes; padded with elements that add zeros */
+            size_t nz = (na + SLOTS - 1) / SLOTS * SLOTS;
+            for (size_t j = na; j < nz; j++) {
+                au[j] = aA[j] = 0;
                 for (int q = 0; q < 3; q++)
-                    aC[q][na] = an[q][na] = 0;
+                    aC[q][j] = an[q][j] = 0;
             }
-            const v2d lam2 = {lam, lam}, sg2 = {sg, sg}, damp2 = {damp, damp};
-            const v2d ax2 = {ax, ax}, ay2 = {ay, ay}, az2 = {az, az}, wx2 = {wx, wx}, wy2 = {wy, wy}, wz2 = {wz, wz};
-            const v2d bx2 = {bx, bx}, by2 = {by, by}, bz2 = {bz, bz}, rx2 = {refx, refx}, ry2 = {refy, refy},
-                      rz2 = {refz, refz};
-            const v2d k2 = {2 * ph * pc_, 2 * ph * pc_}, c2 = {pc_, pc_}, h4 = {4 * ph, 4 * ph};
-            const int series = nonlin && xt >= 0.25;
-            for (size_t j = 0; j < na; j += 2) {
-                v2d u = ld2(au + j), A = ld2(aA + j), Fn;
-                tn[j] = tn[j + 1] = 0;
-                if (series && u[0] <= 0.5 * ph && u[1] <= 0.5 * ph) {
-                    Fn = k2 * A * neg_log1m_z2(u / (h4 - u));   /* contact_spring_force, both lanes */
-                } else if (!nonlin) {
-                    Fn = c2 * A * u;                            /* eq. 3.48 */
-                } else {
-                    Fn[0] = contact_spring_force(nonlin, pc_, ph, xt, A[0], u[0], &tn[j]);
-                    Fn[1] = contact_spring_force(nonlin, pc_, ph, xt, A[1], u[1], &tn[j + 1]);
-                    tangent += (size_t)(tn[j] + (j + 1 < na ? tn[j + 1] : 0));
+            double efn[CHUNK + SLOTS], eK[3][CHUNK + SLOTS], *const eKp[3] = {eK[0], eK[1], eK[2]};
+#ifdef CONTACT_AVX2
+            if (lanes == 4)
+                force_sum_x4(&lf, nz, &act, sum, tn, &tangent, el ? efn : NULL, eKp);
+            else
+#endif
+                force_sum_x2(&lf, nz, &act, sum, tn, &tangent, el ? efn : NULL, eKp);
+            if (el)
+                for (size_t j = 0; j < na; j++) {
+                    contact_element *E = &el[Ms->elem_face[ai[j]]];
+                    E->active = 1;
+                    E->tangent = tn[j];
+                    E->u = au[j];
+                    E->fn = efn[j];
+                    E->point[0] = eK[0][j];
+                    E->point[1] = eK[1][j];
+                    E->point[2] = eK[2][j];
+                    E->area = aA[j];
+                    E->partial = apart[j];
                 }
-                v2d C0 = ld2(aC[0] + j), C1 = ld2(aC[1] + j), C2 = ld2(aC[2] + j);
-                v2d n0 = ld2(an[0] + j), n1 = ld2(an[1] + j), n2 = ld2(an[2] + j);
-                v2d lu = lam2 * u;
-                v2d K0 = C0 - lu * n0, K1 = C1 - lu * n1, K2 = C2 - lu * n2;   /* eq. 3.45 */
-                if (moving) {
-                    v2d x0 = K0 - bx2, x1 = K1 - by2, x2 = K2 - bz2;
-                    v2d v0 = ax2 + wy2 * x2 - wz2 * x1, v1 = ay2 + wz2 * x0 - wx2 * x2, v2 = az2 + wx2 * x1 - wy2 * x0;
-                    v2d vn = v0 * n0 + v1 * n1 + v2 * n2;
-                    Fn += damp2 * A * vn;                       /* eq. 2.37 */
-                    Fn = (v2d)((v2di)Fn & (Fn > zero2));        /* eq. 2.38 */
-                }
-                v2d fx = sg2 * (zero2 - Fn * n0), fy = sg2 * (zero2 - Fn * n1), fz = sg2 * (zero2 - Fn * n2);
-                v2d rx = K0 - rx2, ry = K1 - ry2, rz = K2 - rz2;
-                vF[0] += fx;                                    /* eq. 2.42 */
-                vF[1] += fy;
-                vF[2] += fz;
-                vM[0] += ry * fz - rz * fy;                     /* eq. 2.41, 2.43 */
-                vM[1] += rz * fx - rx * fz;
-                vM[2] += rx * fy - ry * fx;
-                vcop[0] += Fn * K0;
-                vcop[1] += Fn * K1;
-                vcop[2] += Fn * K2;
-                vfn += Fn;
-                varea += A;
-                vpen += A * u;
-                v2di gt = u > vmax;
-                vmax = (v2d)(((v2di)u & gt) | ((v2di)vmax & ~gt));
-                if (el) {
-                    for (int l = 0; l < 2 && j + (size_t)l < na; l++) {
-                        contact_element *E = &el[Ms->elem_face[ai[j + (size_t)l]]];
-                        E->active = 1;
-                        E->tangent = tn[j + (size_t)l];
-                        E->u = u[l];
-                        E->fn = Fn[l];
-                        E->point[0] = K0[l];
-                        E->point[1] = K1[l];
-                        E->point[2] = K2[l];
-                        E->area = A[l];
-                        E->partial = apart[j + (size_t)l];
-                    }
-                }
-            }
             active += na;
             continue;
         }
@@ -887,17 +858,20 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
         cache->warm[which] += nwarm;
         cache->cold[which] += ncold;
     }
-    /* the two lanes (zero with friction, which runs on the scalar sums) */
+    /* the slots (zero with friction, which runs on the scalar sums), in a fixed order */
+    double tot[SUM_N - 1];
+    for (int q = 0; q < SUM_N - 1; q++)
+        tot[q] = (sum[q][0] + sum[q][1]) + (sum[q][2] + sum[q][3]);
     for (int q = 0; q < 3; q++) {
-        F[q] += vF[q][0] + vF[q][1];
-        M[q] += vM[q][0] + vM[q][1];
-        cop[q] += vcop[q][0] + vcop[q][1];
+        F[q] += tot[q];
+        M[q] += tot[3 + q];
+        cop[q] += tot[6 + q];
     }
-    fn_sum += vfn[0] + vfn[1];
-    area += varea[0] + varea[1];
-    pen_area += vpen[0] + vpen[1];
-    max_pen = vmax[0] > max_pen ? vmax[0] : max_pen;
-    max_pen = vmax[1] > max_pen ? vmax[1] : max_pen;
+    fn_sum += tot[9];
+    area += tot[10];
+    pen_area += tot[11];
+    for (int l = 0; l < SLOTS; l++)
+        max_pen = sum[SUM_N - 1][l] > max_pen ? sum[SUM_N - 1][l] : max_pen;
     o->F = vec3_make(F[0], F[1], F[2]);
     o->M = vec3_make(M[0], M[1], M[2]);
     o->cop_num = vec3_make(cop[0], cop[1], cop[2]);
@@ -935,9 +909,13 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
     for (int i = 0; i < 2; i++) {
         c->pass[i].ne = masters[i]->ne;
         c->pass[i].head = calloc(masters[i]->ne, sizeof *c->pass[i].head);
+        c->pass[i].epoch = calloc(masters[i]->ne, sizeof *c->pass[i].epoch);
+        c->pass[i].reach = malloc(masters[i]->ne * sizeof *c->pass[i].reach);
+        c->pass[i].slack = calloc(masters[i]->ne, sizeof *c->pass[i].slack);
         c->pass[i].list = malloc(CERT_MAX * masters[i]->ne * sizeof *c->pass[i].list);
         c->pass[i].lb = malloc(CERT_MAX * masters[i]->ne * sizeof *c->pass[i].lb);
-        if (!c->pass[i].head || !c->pass[i].list || !c->pass[i].lb) {
+        if (!c->pass[i].head || !c->pass[i].epoch || !c->pass[i].reach || !c->pass[i].slack || !c->pass[i].list ||
+            !c->pass[i].lb) {
             contact_cache_free(c);
             return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
         }
@@ -948,7 +926,7 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
                 double x = M->elem[8 * e + k] - 0.5 * (M->lo[k] + M->hi[k]);
                 r2 += x * x;
             }
-            c->pass[i].head[e].reach = float_up(sqrt(r2) * (1 + 1e-12));
+            c->pass[i].reach[e] = float_up(sqrt(r2) * (1 + 1e-12));
         }
     }
     *out = c;
@@ -962,6 +940,9 @@ void contact_cache_free(contact_cache *c)
     worker_free(c->helper);
     for (int i = 0; i < 2; i++) {
         free(c->pass[i].head);
+        free(c->pass[i].epoch);
+        free(c->pass[i].reach);
+        free(c->pass[i].slack);
         free(c->pass[i].list);
         free(c->pass[i].lb);
     }

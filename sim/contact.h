@@ -59,6 +59,8 @@ typedef struct {
     double search_distance; /* longest ray, mm */
     int partial_elements;   /* 1: an element partly in contact integrates its penetration over the
                              * part in contact (see below); 0 (default): its centroid alone decides */
+    int lanes;              /* the passes' SIMD width: 0 (default) the widest the processor has (4 with
+                             * AVX2, else 2), 2 the x86-64 baseline; the same bits either way */
 } contact_params;
 
 /* From the "contact" section of data/constants.json (units checked):

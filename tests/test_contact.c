@@ -812,9 +812,15 @@ static void test_cgal(void)
     CHECK(contact_cache_set_threads(cache3, 2, &err) == SD_OK);
     CHECK(contact_cache_set_threads(cache3, 3, &err) == SD_EUSAGE);
     contact_motion w = {xform_identity(), {0.5, -1, 2}, {0.1, 0.3, -0.2}};
-    size_t same = 0, same2 = 0, same3 = 0, steps = 400;
-    contact_params p = P;
+    size_t same = 0, same2 = 0, same3 = 0, same_l = 0, steps = 400;
+    contact_params p = P, pl2;
     p.mu = 0.01;
+    /* the lanes: the default is the widest this processor has; 2 is the baseline */
+#if defined(__x86_64__) && defined(__GNUC__)
+    const int wide = __builtin_cpu_supports("avx2");
+#else
+    const int wide = 0;
+#endif
     P.partial_elements = 0;
     for (size_t i = 0; i < steps; i++) {
         p.partial_elements = i < steps / 2;     /* both kinds of certificate (one reset between) */
@@ -830,6 +836,13 @@ static void test_cgal(void)
         same2 += memcmp(&r0, &r1, sizeof r0) == 0 && memcmp(p0, p1, sizeof p0) == 0;
         contact_eval(s_mc, s_tz, &p, &w, cache3, &r1, p1);
         same3 += memcmp(&r0, &r1, sizeof r0) == 0 && memcmp(p0, p1, sizeof p0) == 0;
+        pl2 = p;
+        pl2.lanes = 2;
+        pl2.mu = i % 2 ? p.mu : 0;     /* the lanes' force loop runs without friction */
+        contact_eval(s_mc, s_tz, &pl2, &w, cache2, &r1, p1);
+        pl2.lanes = 0;
+        contact_eval(s_mc, s_tz, &pl2, &w, NULL, &r0, p0);
+        same_l += memcmp(&r0, &r1, sizeof r0) == 0 && memcmp(p0, p1, sizeof p0) == 0;
     }
     size_t warm, cold;
     contact_cache_stats(cache, &warm, &cold);
@@ -845,24 +858,31 @@ static void test_cgal(void)
     printf("   on two threads (radius 0.1 mm): %zu of %zu bit-identical, %.1f%% by the cache\n", same3, steps,
            100.0 * (double)warm / (double)(warm + cold));
     CHECK(same3 == steps && warm > cold);
+    printf("   2 lanes (cached) against the default%s (uncached): %zu of %zu bit-identical\n",
+           wide ? ", 4 lanes with AVX2 here" : " (2 lanes: this processor has no AVX2)", same_l, steps);
+    CHECK(same_l == steps);
+    pl2 = P;
+    pl2.lanes = 3;
+    CHECK(contact_params_check(&pl2, &err) == SD_EUSAGE && strstr(err.msg, "lanes"));
     /* again and again at one pose (the elements in contact each with one
      * listed triangle: the pass takes them two at a time) */
     p.partial_elements = 0;
     contact_cache *cache4;
     CHECK(contact_cache_new(s_mc, s_tz, 0.05, &cache4, &err) == SD_OK);
     size_t same4 = 0, active4 = 0;
-    for (int k = 0; k < 4; k++) {
+    for (int k = 0; k < 6; k++) {
         contact_result r0, r1, p0[2], p1[2];
         p.mu = k < 2 ? 0.01 : 0;    /* the force loop with and without friction */
+        p.lanes = k < 4 ? 0 : 2;    /* and the baseline's lanes */
         contact_eval(s_mc, s_tz, &p, &w, NULL, &r0, p0);
         contact_eval(s_mc, s_tz, &p, &w, cache4, &r1, p1);
         same4 += memcmp(&r0, &r1, sizeof r0) == 0 && memcmp(p0, p1, sizeof p0) == 0;
         active4 = r0.active;
     }
     contact_cache_stats(cache4, &warm, &cold);
-    printf("   at one pose, 4 times: %zu of 4 bit-identical (%zu active elements; %zu cached, %zu searched)\n", same4,
+    printf("   at one pose, 6 times: %zu of 6 bit-identical (%zu active elements; %zu cached, %zu searched)\n", same4,
            active4, warm, cold);
-    CHECK(same4 == 4 && active4 > 100 && warm > 2 * cold);
+    CHECK(same4 == 6 && active4 > 100 && warm > 2 * cold);
     contact_cache_free(cache4);
     contact_cache_free(cache3);
     contact_cache_free(cache);
