@@ -556,7 +556,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
         unsigned char wmode[CHUNK], wok[CHUNK];
         /* the results of work item w go to the force loop's arrays at w, and
          * then down to their place among the active ones (na <= w) */
-        size_t nw = 0;
+        size_t nw = 0, pk[CHUNK], np = 0;     /* pk: the items with one listed triangle to test */
         if (pc) {
             /* the elements that the cheap bound of the motion since their certificates leaves
              * (head_keep, then the chunk's tail alike), with that bound */
@@ -598,6 +598,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                         mode = W_LIST;
                     }
                 }
+                if (mode == W_LIST && nt == 1)
+                    pk[np++] = nw;      /* for the lanes (below) */
                 wi[nw] = (uint32_t)i;
                 wnt[nw] = nt;
                 wmode[nw++] = (unsigned char)mode;
@@ -610,10 +612,6 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             }
         }
         if (pc && !partial) {
-            size_t pk[CHUNK], np = 0;
-            for (size_t w = 0; w < nw; w++)
-                if (wmode[w] == W_LIST && wnt[w] == 1)
-                    pk[np++] = w;
             lane_items it = {wi, wmode, wok, apart, au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
             size_t q = 0;
 #ifdef CONTACT_AVX2
