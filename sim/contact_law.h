@@ -19,8 +19,8 @@ static inline double contact_layer_stiffness(double E, double nu, double h)
 /* -ln(1 - x) = 2 atanh(z) for z = x / (2 - x) <= 1/7 (x <= 1/4), by the
  * series in w = z^2 (eleven terms: exact to rounding, within 1e-15 of
  * log1p) evaluated by Estrin's scheme, with the coefficients 1/(2k + 1)
- * as constants (multiplications, no division). contact.c has a copy of
- * this series for two lanes at a time: change both together. */
+ * as constants (multiplications, no division). contact_lanes.h has a
+ * copy of this series for several lanes at a time: change both together. */
 static inline double contact_neg_log1m_z(double z)
 {
     double w = z * z, w2 = w * w, w4 = w2 * w2, w8 = w4 * w4;
