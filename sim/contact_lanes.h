@@ -19,9 +19,9 @@ typedef long long L_(vi) __attribute__((vector_size(8 * LANES)));
 #define UNROLL _Pragma("GCC unroll 16")
 #ifndef LANE_SHUFFLE
 #ifdef __clang__
-#define LANE_SHUFFLE(V, I, a, b, ...) __builtin_shufflevector(a, b, __VA_ARGS__)
+#define LANE_SHUFFLE(I, a, b, ...) __builtin_shufflevector(a, b, __VA_ARGS__)
 #else
-#define LANE_SHUFFLE(V, I, a, b, ...) __builtin_shuffle(a, b, (I){__VA_ARGS__})
+#define LANE_SHUFFLE(I, a, b, ...) __builtin_shuffle(a, b, (I){__VA_ARGS__})
 #endif
 #endif
 
@@ -34,15 +34,15 @@ static inline LANE_TARGET void L_(load_cols)(const double *const *p, size_t off,
     for (int l = 0; l < LANES; l++)
         memcpy(&r[l], p[l] + off, sizeof r[l]);
 #if LANES == 2
-    out[0] = LANE_SHUFFLE(VD, VI, r[0], r[1], 0, 2);
-    out[1] = LANE_SHUFFLE(VD, VI, r[0], r[1], 1, 3);
+    out[0] = LANE_SHUFFLE(VI, r[0], r[1], 0, 2);
+    out[1] = LANE_SHUFFLE(VI, r[0], r[1], 1, 3);
 #elif LANES == 4
-    VD t0 = LANE_SHUFFLE(VD, VI, r[0], r[1], 0, 4, 2, 6), t1 = LANE_SHUFFLE(VD, VI, r[0], r[1], 1, 5, 3, 7);
-    VD t2 = LANE_SHUFFLE(VD, VI, r[2], r[3], 0, 4, 2, 6), t3 = LANE_SHUFFLE(VD, VI, r[2], r[3], 1, 5, 3, 7);
-    out[0] = LANE_SHUFFLE(VD, VI, t0, t2, 0, 1, 4, 5);
-    out[1] = LANE_SHUFFLE(VD, VI, t1, t3, 0, 1, 4, 5);
-    out[2] = LANE_SHUFFLE(VD, VI, t0, t2, 2, 3, 6, 7);
-    out[3] = LANE_SHUFFLE(VD, VI, t1, t3, 2, 3, 6, 7);
+    VD t0 = LANE_SHUFFLE(VI, r[0], r[1], 0, 4, 2, 6), t1 = LANE_SHUFFLE(VI, r[0], r[1], 1, 5, 3, 7);
+    VD t2 = LANE_SHUFFLE(VI, r[2], r[3], 0, 4, 2, 6), t3 = LANE_SHUFFLE(VI, r[2], r[3], 1, 5, 3, 7);
+    out[0] = LANE_SHUFFLE(VI, t0, t2, 0, 1, 4, 5);
+    out[1] = LANE_SHUFFLE(VI, t1, t3, 0, 1, 4, 5);
+    out[2] = LANE_SHUFFLE(VI, t0, t2, 2, 3, 6, 7);
+    out[3] = LANE_SHUFFLE(VI, t1, t3, 2, 3, 6, 7);
 #else
 #error "LANES must be 2 or 4"
 #endif
