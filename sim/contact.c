@@ -392,7 +392,7 @@ static inline double positive_part(const double *o, const double u[3], double A,
 
 /* What the data-parallel loops of contact_lanes.h read and write. */
 enum { W_LIST, W_TREE, W_RENEW, W_PLAIN, W_DONE };     /* a work item's test: see run_pass_body */
-enum { SLOTS = 4, SUM_N = 13 };     /* sums: F, M, sum F_n C_k (3 each), F_n, area, A u; then max u */
+enum { SLOTS = 4, SUM_N = 13, LANES_MAX = 4 };     /* sums: F, M, sum F_n C_k (3 each), F_n, area, A u; then max u */
 typedef struct {
     double R[9], T[3];      /* slave <- master */
     double s, tmax_test;    /* the search distance; tmax of the ray test */
@@ -447,6 +447,19 @@ static int pass_lanes(const contact_params *p)
     (void)p;
 #endif
     return 2;
+}
+
+/* An active element's details (contact_elements). */
+static void element_active(contact_element *E, int tangent, double u, double fn, const double Ck[3], double A,
+                           int partial)
+{
+    E->active = 1;
+    E->tangent = tangent;
+    E->u = u;
+    E->fn = fn;
+    memcpy(E->point, Ck, sizeof E->point);
+    E->area = A;
+    E->partial = partial;
 }
 
 /* The body of a pass; inlined into run_pass_fast (no details: the hot
@@ -511,8 +524,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const double g = s + back;
     /* In chunks: first find the active elements (the ray queries), then
      * their forces; two short loops keep more independent work in flight.
-     * The active elements go to arrays (one per quantity, one slot of
-     * padding), which the force loop without friction takes two at a time. */
+     * The active elements go to arrays (one per quantity, padded to whole
+     * slots), which the force loop without friction takes in lanes. */
     enum { CHUNK = 128 };
     size_t ai[CHUNK + SLOTS];
     int apart[CHUNK + SLOTS];
@@ -526,29 +539,24 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
                            {refx, refy, refz}};
     size_t active = 0, tangent = 0, nwarm = 0, ncold = 0;
-    /* the live epochs' ids and motion bounds, at hand for every element */
-    uint32_t eid[EPOCHS] = {0};
-    double esig[EPOCHS] = {0}, ew[EPOCHS] = {0};
+    /* the certificates' arrays, the live epochs' ids and motion bounds */
     lane_heads lh = {0};
     if (pc) {
-        for (int e = 0; e < EPOCHS; e++) {
-            eid[e] = pc->ep[e].id;
-            esig[e] = mo[e].sigma;
-            ew[e] = mo[e].w;
-        }
         lh = (lane_heads){.epoch = pc->epoch, .reach = pc->reach, .slack = pc->slack, .g = g};
-        memcpy(lh.eid, eid, sizeof eid);
-        memcpy(lh.esig, esig, sizeof esig);
-        memcpy(lh.ew, ew, sizeof ew);
+        for (int e = 0; e < EPOCHS; e++) {
+            lh.eid[e] = pc->ep[e].id;
+            lh.esig[e] = mo[e].sigma;
+            lh.ew[e] = mo[e].w;
+        }
     }
-    /* Per chunk: (1) from the certificates' heads, the elements that need a
-     * test at all and what test: the first nt triangles of the list, a tree
-     * search under a valid certificate (its list overflowed), a new
-     * certificate, or (no cache) a tree search; (2) pairs of elements with a
-     * single listed triangle, two at a time in the two lanes (each lane the
-     * scalar arithmetic of the transform and of contact_tri_hit2, so the
-     * same bits); (3) the others one by one; (4) the active ones in element
-     * order to the force loop's arrays. */
+    /* Per chunk: (1) from the certificates (head_keep in lanes, then one by
+     * one), the elements that need a test at all and what test: the first nt
+     * triangles of the list, a tree search under a valid certificate (its
+     * list overflowed), a new certificate, or (no cache) a tree search; (2)
+     * the elements with a single listed triangle in lanes (hit_single: each
+     * lane the scalar arithmetic of the transform and of contact_tri_hit2,
+     * so the same bits); (3) the others one by one; (4) the active ones in
+     * element order to the force loop's arrays. */
     for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
         size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
         uint32_t wi[CHUNK];
@@ -558,28 +566,21 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
          * then down to their place among the active ones (na <= w) */
         size_t nw = 0, pk[CHUNK], np = 0;     /* pk: the items with one listed triangle to test */
         if (pc) {
-            /* the elements that the cheap bound of the motion since their certificates leaves
-             * (head_keep, then the chunk's tail alike), with that bound */
-            uint32_t keep[CHUNK];
+            /* the elements that the cheap bound of the motion since their certificates leaves,
+             * with that bound (the arrays are padded to whole lanes with elements it always
+             * leaves: dropped from the end) */
+            uint32_t keep[CHUNK];     /* CHUNK is whole lanes: nv <= CHUNK */
             double kb[CHUNK];
-            size_t nv = (i1 - i0) / (size_t)lanes * (size_t)lanes, nk;
+            size_t nv = (i1 - i0 + (size_t)lanes - 1) / (size_t)lanes * (size_t)lanes, nk;
 #ifdef CONTACT_AVX2
             if (lanes == 4)
                 nk = head_keep_x4(&lh, i0, nv, keep, kb);
             else
 #endif
                 nk = head_keep_x2(&lh, i0, nv, keep, kb);
-            nwarm += nv - nk;
-            for (size_t i = i0 + nv; i < i1; i++) {
-                const uint32_t ep = pc->epoch[i], slot = ep % EPOCHS;
-                const double b = ep && eid[slot] == ep ? esig[slot] * (pc->reach[i] + g) + ew[slot] : INFINITY;
-                if (b < pc->slack[i]) {
-                    nwarm++;
-                    continue;   /* no slave triangle can meet this ray: inactive */
-                }
-                keep[nk] = (uint32_t)i;
-                kb[nk++] = b;
-            }
+            while (nk > 0 && keep[nk - 1] >= i1)
+                nk--;
+            nwarm += (i1 - i0) - nk;
             for (size_t x = 0; x < nk; x++) {
                 const size_t i = keep[x];
                 const cert_head *fc = &pc->head[i];
@@ -786,16 +787,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 force_sum_x2(&lf, nz, &act, sum, tn, &tangent, el ? efn : NULL, eKp);
             if (el)
                 for (size_t j = 0; j < na; j++) {
-                    contact_element *E = &el[Ms->elem_face[ai[j]]];
-                    E->active = 1;
-                    E->tangent = tn[j];
-                    E->u = au[j];
-                    E->fn = efn[j];
-                    E->point[0] = eK[0][j];
-                    E->point[1] = eK[1][j];
-                    E->point[2] = eK[2][j];
-                    E->area = aA[j];
-                    E->partial = apart[j];
+                    const double Ck[3] = {eK[0][j], eK[1][j], eK[2][j]};
+                    element_active(&el[Ms->elem_face[ai[j]]], tn[j], au[j], efn[j], Ck, aA[j], apart[j]);
                 }
             active += na;
             continue;
@@ -839,16 +832,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             area += A;
             pen_area += A * u;
             max_pen = u > max_pen ? u : max_pen;
-            if (el) {
-                contact_element *E = &el[Ms->elem_face[ai[j]]];
-                E->active = 1;
-                E->tangent = tan;
-                E->u = u;
-                E->fn = Fn;
-                memcpy(E->point, Ck, sizeof Ck);
-                E->area = A;
-                E->partial = apart[j];
-            }
+            if (el)
+                element_active(&el[Ms->elem_face[ai[j]]], tan, u, Fn, Ck, A, apart[j]);
         }
         active += na;
     }
@@ -907,9 +892,11 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
     for (int i = 0; i < 2; i++) {
         c->pass[i].ne = masters[i]->ne;
         c->pass[i].head = calloc(masters[i]->ne, sizeof *c->pass[i].head);
-        c->pass[i].epoch = calloc(masters[i]->ne, sizeof *c->pass[i].epoch);
-        c->pass[i].reach = malloc(masters[i]->ne * sizeof *c->pass[i].reach);
-        c->pass[i].slack = calloc(masters[i]->ne, sizeof *c->pass[i].slack);
+        /* padded to whole lanes: no epoch, so head_keep always leaves them */
+        const size_t np = (masters[i]->ne + LANES_MAX - 1) / LANES_MAX * LANES_MAX;
+        c->pass[i].epoch = calloc(np, sizeof *c->pass[i].epoch);
+        c->pass[i].reach = calloc(np, sizeof *c->pass[i].reach);
+        c->pass[i].slack = calloc(np, sizeof *c->pass[i].slack);
         c->pass[i].list = malloc(CERT_MAX * masters[i]->ne * sizeof *c->pass[i].list);
         c->pass[i].lb = malloc(CERT_MAX * masters[i]->ne * sizeof *c->pass[i].lb);
         if (!c->pass[i].head || !c->pass[i].epoch || !c->pass[i].reach || !c->pass[i].slack || !c->pass[i].list ||

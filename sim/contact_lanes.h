@@ -68,8 +68,8 @@ static inline LANE_TARGET VD L_(load)(const double *p)
  * cheap bound does not show out of reach of every slave triangle, into
  * keep, with that bound in kb (+inf: the certificate's epoch is not
  * alive); returns how many. The bound of an element whose epoch is alive
- * is sigma (reach + g) + w in that epoch, and it is skipped when the bound
- * is below its slack (run_pass_body's scalar arithmetic, lane by lane). */
+ * is sigma (reach + g) + w in that epoch (see pass_cache), and it is
+ * skipped when the bound is below its slack. */
 static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n, uint32_t *keep, double *kb)
 {
     typedef uint32_t VU __attribute__((vector_size(4 * LANES)));
