@@ -299,27 +299,24 @@ static sd_status shift_mc1_attachments(assemble_model *m, const assemble_inputs 
     if (!l0)
         return sd_fail(err, SD_EFAIL, "out of memory for the ligament lengths");
     /* the thesis's lengths: needed for "auto", else only compared with in the report */
-    sd_error e2;
-    sd_status s = in->literature ? read_thesis_l0(in->literature, m->lig, m->n_lig, l0, opt->mc1_shift_auto ? err : &e2)
-                                 : sd_fail(opt->mc1_shift_auto ? err : &e2, SD_EFAIL,
-                                           "the MC1 attachment shift \"auto\" needs the thesis's ligament lengths "
-                                           "(literature.json)");
+    sd_error ignored, *e = opt->mc1_shift_auto ? err : &ignored;
+    sd_status s = in->literature ? read_thesis_l0(in->literature, m->lig, m->n_lig, l0, e)
+                                 : sd_fail(e, SD_EFAIL, "the MC1 attachment shift \"auto\" needs the thesis's "
+                                                        "ligament lengths (literature.json)");
     if (!s) {
         if (opt->mc1_shift_auto)
             m->mc1_shift = assemble_fit_mc1_shift(m->lig, l0, m->n_lig, m->reference_pose);
         m->l0_rms_before = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, 0, &m->l0_compared);
         m->l0_rms_after = l0_rms(m->lig, l0, m->n_lig, m->reference_pose, m->mc1_shift, NULL);
-    } else if (!opt->mc1_shift_auto) {
-        s = SD_OK;
     }
     free(l0);
-    if (!s) {
-        for (size_t i = 0; i < m->n_lig; i++)
-            m->lig[i].dist[1] += m->mc1_shift;
-        for (size_t i = 0; i < m->n_mus; i++)
-            m->mus[i].dist[1] += m->mc1_shift;
-    }
-    return s;
+    if (s && opt->mc1_shift_auto)
+        return s;
+    for (size_t i = 0; i < m->n_lig; i++)
+        m->lig[i].dist[1] += m->mc1_shift;
+    for (size_t i = 0; i < m->n_mus; i++)
+        m->mus[i].dist[1] += m->mc1_shift;
+    return SD_OK;
 }
 
 sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt, assemble_model *m, sd_error *err)
