@@ -404,9 +404,10 @@ typedef struct {
 } lane_active;
 typedef struct {
     const uint32_t *wi;     /* a chunk's work items: their elements */
-    unsigned char *wmode, *wok;
-    int *apart;
-    double *au, *aA, *aC[3], *an[3];
+    unsigned char *wmode;   /* set to W_DONE */
+    uint8_t *wq;            /* per item: where its results are in the buffers below */
+    long long *ok;          /* the buffers, in whole lanes: active (-1) or not (0), u, A_k, C_e, n_e */
+    double *u, *A, *C[3], *n[3];
 } lane_items;
 typedef struct {
     const uint32_t *epoch;  /* pass_cache's arrays */
@@ -539,6 +540,11 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
                            {refx, refy, refz}};
     size_t active = 0, tangent = 0, nwarm = 0, ncold = 0;
+    /* a chunk's results of hit_single (in whole vectors), per item at wq */
+    uint8_t wq[CHUNK];
+    _Static_assert(CHUNK <= 256, "wq holds a chunk's positions");
+    long long sok[CHUNK];
+    double su[CHUNK], sA[CHUNK], sC[3][CHUNK], sn[3][CHUNK];
     /* the certificates' arrays, the live epochs' ids and motion bounds */
     lane_heads lh = {0};
     if (pc) {
@@ -569,8 +575,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             /* the elements that the cheap bound of the motion since their certificates leaves,
              * with that bound (the arrays are padded to whole lanes with elements it always
              * leaves: dropped from the end) */
-            uint32_t keep[CHUNK];     /* CHUNK is whole lanes: nv <= CHUNK */
-            double kb[CHUNK];
+            uint32_t keep[CHUNK + LANES_MAX];     /* CHUNK is whole lanes: nv <= CHUNK */
+            double kb[CHUNK + LANES_MAX];
             size_t nv = (i1 - i0 + (size_t)lanes - 1) / (size_t)lanes * (size_t)lanes, nk;
 #ifdef CONTACT_AVX2
             if (lanes == 4)
@@ -581,29 +587,28 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             while (nk > 0 && keep[nk - 1] >= i1)
                 nk--;
             nwarm += (i1 - i0) - nk;
+            /* without branches on the data, as far as it goes: which elements need a test is
+             * as good as random to a predictor */
             for (size_t x = 0; x < nk; x++) {
                 const size_t i = keep[x];
                 const cert_head *fc = &pc->head[i];
-                int nt = 0, mode = W_RENEW;     /* the epoch gone, or the motion beyond the radius */
+                const float *lb = pc->lb + CERT_MAX * i;
                 const double Mb = fc->m0 + kb[x];
-                if (Mb < r) {
-                    nwarm++;
-                    if (fc->n < 0) {
-                        mode = W_TREE;
-                    } else {
-                        const float *lb = pc->lb + CERT_MAX * i;
-                        while (nt < fc->n && lb[nt] <= Mb)
-                            nt++;
-                        if (nt == 0)
-                            continue;   /* no slave triangle can meet this ray: inactive */
-                        mode = W_LIST;
-                    }
-                }
-                if (mode == W_LIST && nt == 1)
-                    pk[np++] = nw;      /* for the lanes (below) */
+                const int valid = Mb < r;       /* else the epoch is gone, or the motion beyond the radius */
+                const int listed = valid && fc->n >= 0;     /* else the list overflowed: the tree */
+                /* the first nt listed triangles may be within reach (lb is +inf past the list) */
+                int nt = (lb[0] <= Mb) + (lb[1] <= Mb);
+                if (nt == 2 && listed)
+                    while (nt < CERT_MAX && lb[nt] <= Mb)
+                        nt++;
+                nt = listed ? nt : 0;
+                nwarm += (size_t)valid;
                 wi[nw] = (uint32_t)i;
                 wnt[nw] = nt;
-                wmode[nw++] = (unsigned char)mode;
+                wmode[nw] = (unsigned char)(listed ? W_LIST : valid ? W_TREE : W_RENEW);
+                pk[np] = nw;            /* the items with one listed triangle: for the lanes (below) */
+                np += (size_t)(listed && nt == 1);
+                nw += (size_t)!(listed && nt == 0);     /* none within reach: inactive */
             }
         } else {
             for (size_t i = i0; i < i1; i++) {
@@ -612,14 +617,15 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 wmode[nw++] = W_PLAIN;
             }
         }
-        if (pc && !partial) {
-            lane_items it = {wi, wmode, wok, apart, au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
+        const int singles = pc && !partial;     /* hit_single runs (and W_DONE items exist) */
+        if (singles) {
+            lane_items it = {wi, wmode, wq, sok, su, sA, {sC[0], sC[1], sC[2]}, {sn[0], sn[1], sn[2]}};
             size_t q = 0;
 #ifdef CONTACT_AVX2
             if (lanes == 4)
-                q = hit_single_x4(&lr, pk, np, &it);
+                q = hit_single_x4(&lr, pk, np, 0, &it);
 #endif
-            hit_single_x2(&lr, pk + q, np - q, &it);   /* an odd one left goes through the scalar test */
+            hit_single_x2(&lr, pk + q, np - q, q, &it);   /* an odd one left goes through the scalar test */
         }
         for (size_t w = 0; w < nw; w++) {
             const int mode = wmode[w];
@@ -686,6 +692,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                         th[j] = f;
                         lx[j] = x[q];
                     }
+                    for (int q = nx; q < CERT_MAX; q++)
+                        th[q] = INFINITY;   /* never within reach */
                     pc->slack[i] = float_down((nx > 0 && th[0] < r ? th[0] : r) - (double)fc->m0);
                 } else {
                     contact_bvh_ray2(&S->bvh, C, d, &h);
@@ -755,6 +763,41 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             }
         }
         for (size_t w = 0; w < nw; w++) {
+            if (singles && wmode[w] == W_DONE) {
+                const size_t j = wq[w];
+                /* mostly a run of active items from the lanes: in blocks */
+                enum { B = 4 };
+                uint32_t modes;
+                _Static_assert(sizeof modes == B, "a block's modes in one word");
+                if (w + B <= nw && (memcpy(&modes, wmode + w, B), modes == W_DONE * 0x01010101u) &&
+                    (sok[j] & sok[j + 1] & sok[j + 2] & sok[j + 3])) {
+                    /* consecutive W_DONE items have consecutive positions */
+                    for (int l = 0; l < B; l++)
+                        ai[na + (size_t)l] = wi[w + (size_t)l];
+                    memset(apart + na, 0, B * sizeof *apart);
+                    memcpy(au + na, su + j, B * sizeof *su);
+                    memcpy(aA + na, sA + j, B * sizeof *sA);
+                    for (int q = 0; q < 3; q++) {
+                        memcpy(aC[q] + na, sC[q] + j, B * sizeof *sC[q]);
+                        memcpy(an[q] + na, sn[q] + j, B * sizeof *sn[q]);
+                    }
+                    na += B;
+                    w += B - 1;
+                    continue;
+                }
+                if (!sok[j])
+                    continue;
+                ai[na] = wi[w];
+                apart[na] = 0;
+                au[na] = su[j];
+                aA[na] = sA[j];
+                for (int q = 0; q < 3; q++) {
+                    aC[q][na] = sC[q][j];
+                    an[q][na] = sn[q][j];
+                }
+                na++;
+                continue;
+            }
             if (!wok[w])
                 continue;
             ai[na] = wi[w];
@@ -906,6 +949,8 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
         }
         const contact_surface *M = masters[i];
         for (size_t e = 0; e < M->ne; e++) {
+            for (int q = 0; q < CERT_MAX; q++)
+                c->pass[i].lb[CERT_MAX * e + q] = INFINITY;     /* read (not used) before a first certificate */
             double r2 = 0;
             for (int k = 0; k < 3; k++) {
                 double x = M->elem[8 * e + k] - 0.5 * (M->lo[k] + M->hi[k]);

@@ -64,10 +64,29 @@ static inline LANE_TARGET VD L_(load)(const double *p)
     return v;
 }
 
+#if LANES == 4 && !defined(CONTACT_PACK_X4)
+#define CONTACT_PACK_X4
+/* For each mask of 4 lanes, the 32-bit indices that gather its set lanes'
+ * doubles to the front: lane l is floats 2l, 2l + 1. */
+static const int32_t pack_x4[16][8] __attribute__((aligned(32))) = {
+#define P1(a) 2 * (a), 2 * (a) + 1
+    {0}, {P1(0)}, {P1(1)}, {P1(0), P1(1)}, {P1(2)}, {P1(0), P1(2)}, {P1(1), P1(2)}, {P1(0), P1(1), P1(2)},
+    {P1(3)}, {P1(0), P1(3)}, {P1(1), P1(3)}, {P1(0), P1(1), P1(3)}, {P1(2), P1(3)}, {P1(0), P1(2), P1(3)},
+    {P1(1), P1(2), P1(3)}, {P1(0), P1(1), P1(2), P1(3)},
+#undef P1
+};
+/* and the set lanes themselves, and how many */
+static const int32_t pack_lane_x4[16][4] __attribute__((aligned(16))) = {
+    {0}, {0}, {1}, {0, 1}, {2}, {0, 2}, {1, 2}, {0, 1, 2}, {3}, {0, 3}, {1, 3}, {0, 1, 3}, {2, 3}, {0, 2, 3},
+    {1, 2, 3}, {0, 1, 2, 3},
+};
+static const unsigned char pack_count_x4[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4};
+#endif
+
 /* Of the elements i0 .. i0 + n (n a multiple of LANES), those that the
  * cheap bound does not show out of reach of every slave triangle, into
  * keep, with that bound in kb (+inf: the certificate's epoch is not
- * alive); returns how many. The bound of an element whose epoch is alive
+ * alive); returns how many. keep and kb have room for LANES - 1 more. The bound of an element whose epoch is alive
  * is sigma (reach + g) + w in that epoch (see pass_cache), and it is
  * skipped when the bound is below its slack. */
 static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n, uint32_t *keep, double *kb)
@@ -125,12 +144,24 @@ static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n
         }
 #endif
         const VI sk = bound < slack;
+#if LANES == 4
+        /* the lanes kept, packed to the front by a permutation (whole vectors stored: keep and
+         * kb have room for LANES - 1 more) */
+        const int m = _mm256_movemask_pd(_mm256_castsi256_pd((__m256i)~sk));
+        const __m256i perm = _mm256_load_si256((const __m256i *)pack_x4[m]);
+        const __m256 kv = _mm256_permutevar8x32_ps(_mm256_castpd_ps((__m256d)bound), perm);
+        _mm256_storeu_ps((float *)(kb + nk), kv);
+        const __m128i lanes = _mm_load_si128((const __m128i *)pack_lane_x4[m]);
+        _mm_storeu_si128((__m128i *)(keep + nk), _mm_add_epi32(_mm_set1_epi32((int)(i0 + j)), lanes));
+        nk += (size_t)pack_count_x4[m];
+#else
         UNROLL
         for (int l = 0; l < LANES; l++) {
             keep[nk] = (uint32_t)(i0 + j + (size_t)l);
             kb[nk] = bound[l];
             nk += sk[l] == 0;
         }
+#endif
     }
     return nk;
 }
@@ -138,9 +169,11 @@ static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n
 /* The elements pk[0..np) of a chunk's work items, each with exactly one
  * listed triangle, LANES at a time: the transform of the element, the ray
  * test of contact_tri_hit2 (tmax = s, nothing behind) and the facing test;
- * results at the item's slot (wmode W_DONE). Returns how many it took (a
+ * the results to o's buffers from position at on (whole vectors), the
+ * items marked W_DONE with their position. Returns how many it took (a
  * multiple of LANES); the rest are left as they were. */
-static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, size_t np, lane_items *o)
+static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, size_t np, size_t at,
+                                         const lane_items *o)
 {
     VD R[9], T[3];
     UNROLL
@@ -151,12 +184,18 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
         T[q] = L_(splat)(k->T[q]);
     const VD zero = L_(splat)(0), one = L_(splat)(1), mone = L_(splat)(-1), neps = L_(splat)(-1e-9),
              heps = L_(splat)(1 + 1e-9), tm = L_(splat)(k->tmax_test), s = L_(splat)(k->s);
+    /* o's pointers in locals: the byte stores may alias anything */
+    unsigned char *const wmode = o->wmode;
+    uint8_t *const wq = o->wq;
+    const uint32_t *const wi = o->wi;
+    long long *const okp = o->ok;
+    double *const dst[8] = {o->u, o->A, o->C[0], o->C[1], o->C[2], o->n[0], o->n[1], o->n[2]};
     size_t q = 0;
     for (; q + LANES <= np; q += LANES) {
         const double *ep[LANES], *tp[LANES], *fp[LANES];
         UNROLL
         for (int l = 0; l < LANES; l++) {
-            const size_t i = o->wi[pk[q + (size_t)l]];
+            const size_t i = wi[pk[q + (size_t)l]];
             const uint32_t t = k->list[CERT_MAX * i];
             ep[l] = k->elem + 8 * i;
             tp[l] = k->ray + 12 * (size_t)t;
@@ -195,20 +234,16 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
         /* facing (n_e . n_f < 0), else C_e is outside the slave */
         const VD cs = n0 * f[0] + n1 * f[1] + n2 * f[2];
         const VI ok = in & (cs < zero);
+        const VD out[8] = {tt, e[6], C0, C1, C2, n0, n1, n2};
+        memcpy(okp + at + q, &ok, sizeof ok);
+        UNROLL
+        for (int c = 0; c < 8; c++)
+            memcpy(dst[c] + at + q, &out[c], sizeof out[c]);
         UNROLL
         for (int l = 0; l < LANES; l++) {
             const size_t w = pk[q + (size_t)l];
-            o->wmode[w] = W_DONE;
-            o->wok[w] = ok[l] != 0;
-            o->apart[w] = 0;
-            o->au[w] = tt[l];
-            o->aA[w] = e[6][l];
-            o->aC[0][w] = C0[l];
-            o->aC[1][w] = C1[l];
-            o->aC[2][w] = C2[l];
-            o->an[0][w] = n0[l];
-            o->an[1][w] = n1[l];
-            o->an[2][w] = n2[l];
+            wmode[w] = W_DONE;
+            wq[w] = (uint8_t)(at + q + (size_t)l);
         }
     }
     return q;
