@@ -86,9 +86,10 @@ static const unsigned char pack_count_x4[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2,
 /* Of the elements i0 .. i0 + n (n a multiple of LANES), those that the
  * cheap bound does not show out of reach of every slave triangle, into
  * keep, with that bound in kb (+inf: the certificate's epoch is not
- * alive); returns how many. keep and kb have room for LANES - 1 more. The bound of an element whose epoch is alive
- * is sigma (reach + g) + w in that epoch (see pass_cache), and it is
- * skipped when the bound is below its slack. */
+ * alive); returns how many (keep and kb have room for LANES - 1 more).
+ * The bound of an element whose epoch is alive is sigma (reach + g) + w
+ * in that epoch (see pass_cache), and it is skipped when the bound is
+ * below its slack. */
 static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n, uint32_t *keep, double *kb)
 {
     typedef uint32_t VU __attribute__((vector_size(4 * LANES)));
