@@ -406,8 +406,8 @@ typedef struct {
     const uint32_t *wi;     /* a chunk's work items: their elements */
     unsigned char *wmode;   /* set to W_DONE */
     uint8_t *wq;            /* per item: where its results are in the buffers below */
-    long long *ok;          /* the buffers, in whole lanes: active (-1) or not (0), u, A_k, C_e, n_e */
-    double *u, *A, *C[3], *n[3];
+    long long *ok;          /* the buffers, in whole lanes: active (-1) or not (0), */
+    lane_active r;          /* and u, A_k, C_e, n_e */
 } lane_items;
 typedef struct {
     const uint32_t *epoch;  /* pass_cache's arrays */
@@ -448,6 +448,19 @@ static int pass_lanes(const contact_params *p)
     (void)p;
 #endif
     return 2;
+}
+
+/* c active elements' quantities from src at j to dst at na (c a constant
+ * where it is called, so that the copies are inlined). */
+static inline __attribute__((always_inline)) void active_take(const lane_active *dst, size_t na,
+                                                             const lane_active *src, size_t j, size_t c)
+{
+    memcpy(dst->u + na, src->u + j, c * sizeof *dst->u);
+    memcpy(dst->A + na, src->A + j, c * sizeof *dst->A);
+    for (int q = 0; q < 3; q++) {
+        memcpy(dst->C[q] + na, src->C[q] + j, c * sizeof *dst->C[q]);
+        memcpy(dst->n[q] + na, src->n[q] + j, c * sizeof *dst->n[q]);
+    }
 }
 
 /* An active element's details (contact_elements). */
@@ -618,8 +631,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             }
         }
         const int singles = pc && !partial;     /* hit_single runs (and W_DONE items exist) */
+        const lane_items it = {wi, wmode, wq, sok, {su, sA, {sC[0], sC[1], sC[2]}, {sn[0], sn[1], sn[2]}}};
         if (singles) {
-            lane_items it = {wi, wmode, wq, sok, su, sA, {sC[0], sC[1], sC[2]}, {sn[0], sn[1], sn[2]}};
             size_t q = 0;
 #ifdef CONTACT_AVX2
             if (lanes == 4)
@@ -765,37 +778,26 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
         for (size_t w = 0; w < nw; w++) {
             if (singles && wmode[w] == W_DONE) {
                 const size_t j = wq[w];
-                /* mostly a run of active items from the lanes: in blocks */
-                enum { B = 4 };
+                /* mostly a run of active items from the lanes, at consecutive positions: by four */
                 uint32_t modes;
-                _Static_assert(sizeof modes == B, "a block's modes in one word");
-                if (w + B <= nw && (memcpy(&modes, wmode + w, B), modes == W_DONE * 0x01010101u) &&
-                    (sok[j] & sok[j + 1] & sok[j + 2] & sok[j + 3])) {
-                    /* consecutive W_DONE items have consecutive positions */
-                    for (int l = 0; l < B; l++)
-                        ai[na + (size_t)l] = wi[w + (size_t)l];
-                    memset(apart + na, 0, B * sizeof *apart);
-                    memcpy(au + na, su + j, B * sizeof *su);
-                    memcpy(aA + na, sA + j, B * sizeof *sA);
-                    for (int q = 0; q < 3; q++) {
-                        memcpy(aC[q] + na, sC[q] + j, B * sizeof *sC[q]);
-                        memcpy(an[q] + na, sn[q] + j, B * sizeof *sn[q]);
-                    }
-                    na += B;
-                    w += B - 1;
-                    continue;
+                _Static_assert(sizeof modes == 4, "four items' modes in one word");
+                size_t c = 4;
+                if (!(w + 4 <= nw && (memcpy(&modes, wmode + w, 4), modes == W_DONE * 0x01010101u) &&
+                      (sok[j] & sok[j + 1] & sok[j + 2] & sok[j + 3]))) {
+                    if (!sok[j])
+                        continue;
+                    c = 1;
                 }
-                if (!sok[j])
-                    continue;
-                ai[na] = wi[w];
-                apart[na] = 0;
-                au[na] = su[j];
-                aA[na] = sA[j];
-                for (int q = 0; q < 3; q++) {
-                    aC[q][na] = sC[q][j];
-                    an[q][na] = sn[q][j];
+                for (size_t l = 0; l < c; l++) {
+                    ai[na + l] = wi[w + l];
+                    apart[na + l] = 0;
                 }
-                na++;
+                if (c == 4)
+                    active_take(&act, na, &it.r, j, 4);
+                else
+                    active_take(&act, na, &it.r, j, 1);
+                na += c;
+                w += c - 1;
                 continue;
             }
             if (!wok[w])
@@ -803,12 +805,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             ai[na] = wi[w];
             if (na < w) {
                 apart[na] = apart[w];
-                au[na] = au[w];
-                aA[na] = aA[w];
-                for (int q = 0; q < 3; q++) {
-                    aC[q][na] = aC[q][w];
-                    an[q][na] = an[q][w];
-                }
+                active_take(&act, na, &act, w, 1);
             }
             na++;
         }

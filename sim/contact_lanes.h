@@ -190,7 +190,7 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
     uint8_t *const wq = o->wq;
     const uint32_t *const wi = o->wi;
     long long *const okp = o->ok;
-    double *const dst[8] = {o->u, o->A, o->C[0], o->C[1], o->C[2], o->n[0], o->n[1], o->n[2]};
+    double *const dst[8] = {o->r.u, o->r.A, o->r.C[0], o->r.C[1], o->r.C[2], o->r.n[0], o->r.n[1], o->r.n[2]};
     size_t q = 0;
     for (; q + LANES <= np; q += LANES) {
         const double *ep[LANES], *tp[LANES], *fp[LANES];
