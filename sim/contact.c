@@ -265,6 +265,9 @@ typedef struct {
                              * can meet the ray, and the rest need not be read */
     cert_head *head;
     uint32_t *list;         /* CERT_MAX per element */
+    uint32_t *first;        /* per element: list[0]; and lb[0], lb[1] (below): what a warm pass reads of
+                             * most certificates, apart from the rest (fewer cache lines) */
+    float *lb0, *lb1;
     float *lb;              /* CERT_MAX per element, ascending with list (rounded down): triangle list[k]
                              * needs a test only once the motion M may reach lb[k]; below lb[0] the
                              * element needs no test at all */
@@ -397,7 +400,7 @@ typedef struct {
     double R[9], T[3];      /* slave <- master */
     double s, tmax_test;    /* the search distance; tmax of the ray test */
     const double *elem, *ray, *tfn;
-    const uint32_t *list;   /* the certificates' lists, CERT_MAX per element */
+    const uint32_t *first;  /* the certificates' first listed triangles */
 } lane_rays;
 typedef struct {
     double *u, *A, *C[3], *n[3];    /* per active element (or work item): u, A_k, C_e, n_e (slave frame) */
@@ -548,7 +551,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     double sum[SUM_N][SLOTS] = {{0}};     /* the force loop's slots without friction */
     const int lanes = pass_lanes(p);
     const lane_rays lr = {{R00, R01, R02, R10, R11, R12, R20, R21, R22}, {T0, T1, T2}, s, s * (1 + 1e-12),
-                          Ms->elem, S->bvh.ray, S->tfn, pc ? pc->list : NULL};
+                          Ms->elem, S->bvh.ray, S->tfn, pc ? pc->first : NULL};
     lane_active act = {au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
     const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
                            {refx, refy, refz}};
@@ -605,15 +608,16 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             for (size_t x = 0; x < nk; x++) {
                 const size_t i = keep[x];
                 const cert_head *fc = &pc->head[i];
-                const float *lb = pc->lb + CERT_MAX * i;
                 const double Mb = fc->m0 + kb[x];
                 const int valid = Mb < r;       /* else the epoch is gone, or the motion beyond the radius */
                 const int listed = valid && fc->n >= 0;     /* else the list overflowed: the tree */
                 /* the first nt listed triangles may be within reach (lb is +inf past the list) */
-                int nt = (lb[0] <= Mb) + (lb[1] <= Mb);
-                if (nt == 2 && listed)
+                int nt = (pc->lb0[i] <= Mb) + (pc->lb1[i] <= Mb);
+                if (nt == 2 && listed) {
+                    const float *lb = pc->lb + CERT_MAX * i;
                     while (nt < CERT_MAX && lb[nt] <= Mb)
                         nt++;
+                }
                 nt = listed ? nt : 0;
                 nwarm += (size_t)valid;
                 wi[nw] = (uint32_t)i;
@@ -707,6 +711,9 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                     }
                     for (int q = nx; q < CERT_MAX; q++)
                         th[q] = INFINITY;   /* never within reach */
+                    pc->first[i] = nx > 0 ? lx[0] : 0;
+                    pc->lb0[i] = th[0];
+                    pc->lb1[i] = th[1];
                     pc->slack[i] = float_down((nx > 0 && th[0] < r ? th[0] : r) - (double)fc->m0);
                 } else {
                     contact_bvh_ray2(&S->bvh, C, d, &h);
@@ -939,15 +946,17 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
         c->pass[i].slack = calloc(np, sizeof *c->pass[i].slack);
         c->pass[i].list = malloc(CERT_MAX * masters[i]->ne * sizeof *c->pass[i].list);
         c->pass[i].lb = malloc(CERT_MAX * masters[i]->ne * sizeof *c->pass[i].lb);
+        c->pass[i].first = calloc(masters[i]->ne, sizeof *c->pass[i].first);
+        c->pass[i].lb0 = malloc(masters[i]->ne * sizeof *c->pass[i].lb0);
+        c->pass[i].lb1 = malloc(masters[i]->ne * sizeof *c->pass[i].lb1);
         if (!c->pass[i].head || !c->pass[i].epoch || !c->pass[i].reach || !c->pass[i].slack || !c->pass[i].list ||
-            !c->pass[i].lb) {
+            !c->pass[i].lb || !c->pass[i].first || !c->pass[i].lb0 || !c->pass[i].lb1) {
             contact_cache_free(c);
             return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
         }
         const contact_surface *M = masters[i];
         for (size_t e = 0; e < M->ne; e++) {
-            for (int q = 0; q < CERT_MAX; q++)
-                c->pass[i].lb[CERT_MAX * e + q] = INFINITY;     /* read (not used) before a first certificate */
+            c->pass[i].lb0[e] = c->pass[i].lb1[e] = INFINITY;     /* read (not used) before a first certificate */
             double r2 = 0;
             for (int k = 0; k < 3; k++) {
                 double x = M->elem[8 * e + k] - 0.5 * (M->lo[k] + M->hi[k]);
@@ -972,6 +981,9 @@ void contact_cache_free(contact_cache *c)
         free(c->pass[i].slack);
         free(c->pass[i].list);
         free(c->pass[i].lb);
+        free(c->pass[i].first);
+        free(c->pass[i].lb0);
+        free(c->pass[i].lb1);
     }
     free(c);
 }

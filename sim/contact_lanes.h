@@ -197,7 +197,7 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
         UNROLL
         for (int l = 0; l < LANES; l++) {
             const size_t i = wi[pk[q + (size_t)l]];
-            const uint32_t t = k->list[CERT_MAX * i];
+            const uint32_t t = k->first[i];
             ep[l] = k->elem + 8 * i;
             tp[l] = k->ray + 12 * (size_t)t;
             fp[l] = k->tfn + 3 * (size_t)t;    /* its allocation has a spare double at the end */
