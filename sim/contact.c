@@ -679,7 +679,15 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 fc->n = nx;
                 pc->slack[i] = -INFINITY;
                 if (nx >= 0) {
-                    contact_tri_list2(&S->bvh, x, nx, C, d, &h);
+                    /* only a triangle that the segment meets can be hit, and its bound is below
+                     * zero (near_lb's margins cover the hit test's tolerances) */
+                    uint32_t xm[CERT_MAX];
+                    int nm = 0;
+                    for (int q = 0; q < nx; q++) {
+                        xm[nm] = x[q];
+                        nm += lb[q] <= 0;
+                    }
+                    contact_tri_list2(&S->bvh, xm, nm, C, d, &h);
                     /* the hits first: later tests then stop at their distances (the order never
                      * changes the answer, the least (t, face) ahead and greatest behind) */
                     int q0 = 0;
