@@ -174,7 +174,7 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
         contact_surface_free(s);
         return sd_fail(err, SD_EDATA, "%s: every face has zero area", name);
     }
-    s->tfn = malloc((3 * s->bvh.ntris + 1) * sizeof *s->tfn);
+    s->tfn = malloc(3 * s->bvh.ntris * sizeof *s->tfn);
     if (!s->tfn) {
         contact_surface_free(s);
         return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
@@ -399,7 +399,7 @@ enum { SLOTS = 4, SUM_N = 13, LANES_MAX = 4 };     /* sums: F, M, sum F_n C_k (3
 typedef struct {
     double R[9], T[3];      /* slave <- master */
     double s, tmax_test;    /* the search distance; tmax of the ray test */
-    const double *elem, *ray, *tfn;
+    const double *elem, *ray;
     const uint32_t *first;  /* the certificates' first listed triangles */
 } lane_rays;
 typedef struct {
@@ -451,6 +451,13 @@ static int pass_lanes(const contact_params *p)
     (void)p;
 #endif
     return 2;
+}
+
+/* Does a master element of normal n face the slave triangle of ray record
+ * r (its normal, unnormalised, at r + 3)? */
+static inline int facing(const double n[3], const double *r)
+{
+    return n[0] * r[3] + n[1] * r[4] + n[2] * r[5] < 0;
 }
 
 /* c active elements' quantities from src at j to dst at na (c a constant
@@ -537,7 +544,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const int moving = damp > 0 || mu > 0;
     const double ax = k->a.x, ay = k->a.y, az = k->a.z, wx = k->w.x, wy = k->w.y, wz = k->w.z, bx = k->b.x,
                  by = k->b.y, bz = k->b.z, refx = k->ref.x, refy = k->ref.y, refz = k->ref.z, sg = k->sign;
-    const double *elem = Ms->elem, *tfn = S->tfn;
+    const double *elem = Ms->elem, *tfn = S->tfn, *ray = S->bvh.ray;
     const double g = s + back;
     /* In chunks: first find the active elements (the ray queries), then
      * their forces; two short loops keep more independent work in flight.
@@ -551,7 +558,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     double sum[SUM_N][SLOTS] = {{0}};     /* the force loop's slots without friction */
     const int lanes = pass_lanes(p);
     const lane_rays lr = {{R00, R01, R02, R10, R11, R12, R20, R21, R22}, {T0, T1, T2}, s, s * (1 + 1e-12),
-                          Ms->elem, S->bvh.ray, S->tfn, pc ? pc->first : NULL};
+                          Ms->elem, S->bvh.ray, pc ? pc->first : NULL};
     lane_active act = {au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
     const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
                            {refx, refy, refz}};
@@ -737,23 +744,19 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 E->t = h.hit >= 0 ? h.best : 0;
             }
             /* the slave triangle that decides: the hit ahead if it faces the master (SPEC), else
-             * (partial elements) the nearest behind if it faces, the centroid then outside */
-            const double *nf = NULL;
-            double u = 0, cs = 0;
-            if (h.hit >= 0) {
-                nf = tfn + 3 * (size_t)h.li;
-                cs = n[0] * nf[0] + n[1] * nf[1] + n[2] * nf[2];
-                u = h.best;
-            }
-            if (!(cs < 0)) {
-                if (!partial || h.hback < 0)
+             * (partial elements) the nearest behind if it faces, the centroid then outside.
+             * Facing: n_e . N < 0 with N the triangle's normal in its ray record (the edges' cross
+             * product, the unit normal's direction), as hit_single tests it */
+            uint32_t li = h.li;
+            double u = h.best;
+            if (!(h.hit >= 0 && facing(n, ray + 12 * (size_t)li))) {
+                if (!partial || h.hback < 0 || !facing(n, ray + 12 * (size_t)h.lback))
                     continue;   /* not facing: C_e is outside the slave */
-                nf = tfn + 3 * (size_t)h.lback;
-                cs = n[0] * nf[0] + n[1] * nf[1] + n[2] * nf[2];
+                li = h.lback;
                 u = h.bback;
-                if (!(cs < 0))
-                    continue;
             }
+            const double *nf = tfn + 3 * (size_t)li;
+            const double cs = n[0] * nf[0] + n[1] * nf[1] + n[2] * nf[2];     /* cos of the angle, negated */
             double A = e[6];
             int part = 0;
             /* |u_i - u| <= r_e tan(theta), cos theta = -cs: all three vertices penetrate when

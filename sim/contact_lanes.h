@@ -193,25 +193,21 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
     double *const dst[8] = {o->r.u, o->r.A, o->r.C[0], o->r.C[1], o->r.C[2], o->r.n[0], o->r.n[1], o->r.n[2]};
     size_t q = 0;
     for (; q + LANES <= np; q += LANES) {
-        const double *ep[LANES], *tp[LANES], *fp[LANES];
+        const double *ep[LANES], *tp[LANES];
         UNROLL
         for (int l = 0; l < LANES; l++) {
             const size_t i = wi[pk[q + (size_t)l]];
             const uint32_t t = k->first[i];
             ep[l] = k->elem + 8 * i;
             tp[l] = k->ray + 12 * (size_t)t;
-            fp[l] = k->tfn + 3 * (size_t)t;    /* its allocation has a spare double at the end */
         }
-        VD e[8], r[12], f[4];
+        VD e[8], r[12];
         UNROLL
         for (size_t c = 0; c < 8; c += LANES)
             L_(load_cols)(ep, c, e + c);
         UNROLL
         for (size_t c = 0; c < 12; c += LANES)
             L_(load_cols)(tp, c, r + c);
-        UNROLL
-        for (size_t c = 0; c < 3; c += LANES)
-            L_(load_cols)(fp, c, f + c);
         const VD C0 = R[0] * e[0] + R[1] * e[1] + R[2] * e[2] + T[0];
         const VD C1 = R[3] * e[0] + R[4] * e[1] + R[5] * e[2] + T[1];
         const VD C2 = R[6] * e[0] + R[7] * e[1] + R[8] * e[2] + T[2];
@@ -232,9 +228,9 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
         const VD lo = neps * ad, hi = heps * ad;
         const VD tt = tn / det;
         const VI in = (st > zero) & (st <= ad * tm) & ~((u < lo) | (v < lo) | (u + v > hi)) & (tt > zero) & (tt <= s);
-        /* facing (n_e . n_f < 0), else C_e is outside the slave */
-        const VD cs = n0 * f[0] + n1 * f[1] + n2 * f[2];
-        const VI ok = in & (cs < zero);
+        /* facing (n_e . N < 0, N the triangle's normal, unnormalised: det = d . N = -n_e . N to the
+         * bit), else C_e is outside the slave */
+        const VI ok = in & (det > zero);
         const VD out[8] = {tt, e[6], C0, C1, C2, n0, n1, n2};
         memcpy(okp + at + q, &ok, sizeof ok);
         UNROLL
