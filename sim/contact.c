@@ -465,12 +465,22 @@ static inline int facing(const double n[3], const double *r)
 static inline __attribute__((always_inline)) void active_take(const lane_active *dst, size_t na,
                                                              const lane_active *src, size_t j, size_t c)
 {
-    memcpy(dst->u + na, src->u + j, c * sizeof *dst->u);
-    memcpy(dst->A + na, src->A + j, c * sizeof *dst->A);
-    for (int q = 0; q < 3; q++) {
-        memcpy(dst->C[q] + na, src->C[q] + j, c * sizeof *dst->C[q]);
-        memcpy(dst->n[q] + na, src->n[q] + j, c * sizeof *dst->n[q]);
-    }
+    /* the pointers first, in registers (a memcpy may alias anything in memory) */
+    double *const u = dst->u + na, *const A = dst->A + na, *const C0 = dst->C[0] + na, *const C1 = dst->C[1] + na,
+                  *const C2 = dst->C[2] + na, *const n0 = dst->n[0] + na, *const n1 = dst->n[1] + na,
+                  *const n2 = dst->n[2] + na;
+    const double *const su = src->u + j, *const sA = src->A + j, *const sC0 = src->C[0] + j,
+                 *const sC1 = src->C[1] + j, *const sC2 = src->C[2] + j, *const sn0 = src->n[0] + j,
+                 *const sn1 = src->n[1] + j, *const sn2 = src->n[2] + j;
+    const size_t b = c * sizeof *u;
+    memcpy(u, su, b);
+    memcpy(A, sA, b);
+    memcpy(C0, sC0, b);
+    memcpy(C1, sC1, b);
+    memcpy(C2, sC2, b);
+    memcpy(n0, sn0, b);
+    memcpy(n1, sn1, b);
+    memcpy(n2, sn2, b);
 }
 
 /* An active element's details (contact_elements). */
