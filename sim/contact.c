@@ -621,17 +621,19 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 nk--;
             nwarm += (i1 - i0) - nk;
             /* without branches on the data, as far as it goes: which elements need a test is
-             * as good as random to a predictor */
+             * as good as random to a predictor (pc's arrays in locals: the byte stores may alias) */
+            const cert_head *const head = pc->head;
+            const float *const lb0 = pc->lb0, *const lb1 = pc->lb1, *const lbs = pc->lb;
             for (size_t x = 0; x < nk; x++) {
                 const size_t i = keep[x];
-                const cert_head *fc = &pc->head[i];
+                const cert_head *fc = &head[i];
                 const double Mb = fc->m0 + kb[x];
                 const int valid = Mb < r;       /* else the epoch is gone, or the motion beyond the radius */
                 const int listed = valid && fc->n >= 0;     /* else the list overflowed: the tree */
                 /* the first nt listed triangles may be within reach (lb is +inf past the list) */
-                int nt = (pc->lb0[i] <= Mb) + (pc->lb1[i] <= Mb);
+                int nt = (lb0[i] <= Mb) + (lb1[i] <= Mb);
                 if (nt == 2 && listed) {
-                    const float *lb = pc->lb + CERT_MAX * i;
+                    const float *lb = lbs + CERT_MAX * i;
                     while (nt < CERT_MAX && lb[nt] <= Mb)
                         nt++;
                 }
