@@ -38,18 +38,26 @@ def say(*a):
 def timing(mc1, tz, pose, repeat, threads=1):
     """Medians over B.RUNS runs of saddle-contact --repeat: cold, warm, walk
     (medians of the evaluations) and walk_mean (us), cached fraction."""
-    res = {"cold": [], "warm": [], "walk": [], "walk_mean": [], "cached": []}
-    out = None
+    (res, out), = timing_rounds([(mc1, tz, repeat)], pose, threads)
+    return res, out
+
+
+def timing_rounds(cases, pose, threads=1):
+    """timing() for several (mc1, tz, repeat) cases, their runs interleaved
+    (round r runs every case once), so that the machine's busy and quiet
+    spells fall on all of them alike: a list of (medians, last output)."""
+    res = [{"cold": [], "warm": [], "walk": [], "walk_mean": [], "cached": []} for _ in cases]
+    outs = [None] * len(cases)
     for _ in range(B.RUNS):
-        p = subprocess.run([B.exe("contact"), "--repeat", str(repeat), "--threads", str(threads), mc1, tz, pose],
-                           capture_output=True, text=True,
-                           check=True)
-        out = json.loads(p.stdout)
-        for k in ("cold", "warm", "walk"):
-            res[k].append(out["timing"][k]["median_us"])
-        res["walk_mean"].append(out["timing"]["walk"]["mean_us"])
-        res["cached"].append(out["timing"]["walk"]["cached_fraction"])
-    return {k: statistics.median(v) for k, v in res.items()}, out
+        for c, (mc1, tz, repeat) in enumerate(cases):
+            p = subprocess.run([B.exe("contact"), "--repeat", str(repeat), "--threads", str(threads), mc1, tz, pose],
+                               capture_output=True, text=True, check=True)
+            out = outs[c] = json.loads(p.stdout)
+            for k in ("cold", "warm", "walk"):
+                res[c][k].append(out["timing"][k]["median_us"])
+            res[c]["walk_mean"].append(out["timing"]["walk"]["mean_us"])
+            res[c]["cached"].append(out["timing"]["walk"]["cached_fraction"])
+    return [({k: statistics.median(v) for k, v in r.items()}, o) for r, o in zip(res, outs)]
 
 
 def refine(v, f):
@@ -125,14 +133,17 @@ def main():
     for _ in range(2):
         a, b, c, d = meshes[-1]
         meshes.append(refine(a, b) + refine(c, d))
-    base = None
+    cases = []
     for k, (a, b, c, d) in enumerate(meshes):
         factor = 4 ** k
         pm, pt = os.path.join(work, "ref%d_mc1.ply" % factor), os.path.join(work, "ref%d_tz.ply" % factor)
         st.write_ply(pm, a, b)
         st.write_ply(pt, c, d)
+        cases.append((pm, pt, max(20, 2000 // factor)))
+    base = None
+    for k, ((tk, _), (a, b, c, d)) in enumerate(zip(timing_rounds(cases, surf["pose"]), meshes)):
+        factor = 4 ** k
         n = len(b) + len(d)
-        tk, _ = timing(pm, pt, surf["pose"], max(20, 2000 // factor))
         B.record("contact_2pass_%s_refined_%dx_cold" % (tag, factor), tk["cold"], "us")
         B.record("contact_2pass_%s_refined_%dx_path_mean" % (tag, factor), tk["walk_mean"], "us")
         if base is None:
