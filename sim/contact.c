@@ -601,8 +601,9 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
         uint32_t wi[CHUNK];
         int wnt[CHUNK];
         unsigned char wmode[CHUNK], wok[CHUNK];
-        /* the results of work item w go to the force loop's arrays at w, and
-         * then down to their place among the active ones (na <= w) */
+        /* the results of work item w go to hit_single's buffers (at wq[w]) or,
+         * tested one by one, to the force loop's arrays at w; then to their
+         * place among the active ones (na <= w) */
         size_t nw = 0, pk[CHUNK], np = 0;     /* pk: the items with one listed triangle to test */
         if (pc) {
             /* the elements that the cheap bound of the motion since their certificates leaves,

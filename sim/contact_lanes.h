@@ -64,8 +64,7 @@ static inline LANE_TARGET VD L_(load)(const double *p)
     return v;
 }
 
-#if LANES == 4 && !defined(CONTACT_PACK_X4)
-#define CONTACT_PACK_X4
+#if LANES == 4
 /* For each mask of 4 lanes, the 32-bit indices that gather its set lanes'
  * doubles to the front: lane l is floats 2l, 2l + 1. */
 static const int32_t pack_x4[16][8] __attribute__((aligned(32))) = {
