@@ -865,7 +865,7 @@ static void test_cgal(void)
     pl2.lanes = 3;
     CHECK(contact_params_check(&pl2, &err) == SD_EUSAGE && strstr(err.msg, "lanes"));
     /* again and again at one pose (the elements in contact each with one
-     * listed triangle: the pass takes them two at a time) */
+     * listed triangle: the pass takes them in lanes) */
     p.partial_elements = 0;
     contact_cache *cache4;
     CHECK(contact_cache_new(s_mc, s_tz, 0.05, &cache4, &err) == SD_OK);
