@@ -504,6 +504,7 @@ static json_t *contact_json(const contact_params *p)
     json_object_set_new(o, "vbar_mm_s", json_real(p->vbar));
     json_object_set_new(o, "search_distance_mm", json_real(p->search_distance));
     json_object_set_new(o, "partial_elements", json_boolean(p->partial_elements));
+    json_object_set_new(o, "rim_fade_mm", json_real(p->rim_fade));
     return o;
 }
 

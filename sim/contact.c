@@ -7,6 +7,7 @@
 
 #include "contact_bvh.h"
 #include "contact_law.h"
+#include "contact_rim.h"
 #include "tables.h"
 #include "worker.h"
 
@@ -20,6 +21,8 @@ struct contact_surface {
     double *fn;             /* 3 per mesh face: unit normal (zero for a degenerate face) */
     double *tfn;            /* 3 per tree triangle (leaf order): its unit normal, fn of its face */
     double lo[3], hi[3];    /* box of the element centroids */
+    double *rim_tri;        /* 3 per tree triangle (leaf order): its vertices' distances from the rim */
+    double *rim_elem;       /* per element: the mean of its vertices' distances from the rim */
     contact_bvh bvh;
 };
 
@@ -44,6 +47,9 @@ sd_status contact_params_load(const json_t *constants, const char *where, contac
     const json_t *sec = json_object_get(constants, "contact");
     if (json_object_get(sec, "search_distance") &&
         (s = constants_value(constants, "contact", "search_distance", "mm", &p->search_distance, where, err)))
+        return s;
+    if (json_object_get(sec, "rim_fade") &&
+        (s = constants_value(constants, "contact", "rim_fade", "mm", &p->rim_fade, where, err)))
         return s;
     p->nonlinear = 1;
     p->mode = CONTACT_TWO_PASS;
@@ -71,6 +77,8 @@ sd_status contact_params_check(const contact_params *p, sd_error *err)
         return sd_fail(err, SD_EUSAGE, "friction regularisation velocity must be positive");
     if (!(p->search_distance > 0 && isfinite(p->search_distance)))
         return sd_fail(err, SD_EUSAGE, "search distance must be positive");
+    if (!(p->rim_fade >= 0 && isfinite(p->rim_fade)))
+        return sd_fail(err, SD_EUSAGE, "rim fade must be >= 0 mm");
     if (p->partial_elements != 0 && p->partial_elements != 1)
         return sd_fail(err, SD_EUSAGE, "partial_elements must be 0 or 1");
     if (p->lanes != 0 && p->lanes != 2 && p->lanes != 4)
@@ -89,6 +97,8 @@ void contact_surface_free(contact_surface *s)
     free(s->elem_face);
     free(s->fn);
     free(s->tfn);
+    free(s->rim_tri);
+    free(s->rim_elem);
     contact_bvh_free(&s->bvh);
     free(s);
 }
@@ -117,7 +127,10 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
     s->off = malloc(9 * m->nf * sizeof *s->off);
     s->elem_face = malloc(m->nf * sizeof *s->elem_face);
     s->fn = calloc(3 * m->nf, sizeof *s->fn);
-    if (!s->elem || !s->off || !s->elem_face || !s->fn) {
+    s->rim_elem = malloc(m->nf * sizeof *s->rim_elem);
+    double *rim = malloc(m->nv * sizeof *rim);
+    if (!s->elem || !s->off || !s->elem_face || !s->fn || !s->rim_elem || !rim) {
+        free(rim);
         contact_surface_free(s);
         return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
     }
@@ -126,7 +139,10 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
         s->hi[k] = -INFINITY;
     }
     sd_status st = contact_bvh_build(m, name, &s->bvh, err);
+    if (!st)
+        st = contact_rim_distance(m, name, rim, err);
     if (st) {
+        free(rim);
         contact_surface_free(s);
         return st;
     }
@@ -168,19 +184,28 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
             if (e[k] > s->hi[k])
                 s->hi[k] = e[k];
         }
+        s->rim_elem[s->ne] = (rim[m->f[3 * (size_t)f]] + rim[m->f[3 * (size_t)f + 1]] + rim[m->f[3 * (size_t)f + 2]]) / 3;
         s->elem_face[s->ne++] = f;
     }
     if (s->ne == 0) {
+        free(rim);
         contact_surface_free(s);
         return sd_fail(err, SD_EDATA, "%s: every face has zero area", name);
     }
     s->tfn = malloc(3 * s->bvh.ntris * sizeof *s->tfn);
-    if (!s->tfn) {
+    s->rim_tri = malloc(3 * s->bvh.ntris * sizeof *s->rim_tri);
+    if (!s->tfn || !s->rim_tri) {
+        free(rim);
         contact_surface_free(s);
         return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
     }
-    for (size_t j = 0; j < s->bvh.ntris; j++)
+    for (size_t j = 0; j < s->bvh.ntris; j++) {
+        const uint32_t *fv = m->f + 3 * (size_t)s->bvh.face[j];
         memcpy(s->tfn + 3 * j, s->fn + 3 * (size_t)s->bvh.face[j], 3 * sizeof(double));
+        for (int q = 0; q < 3; q++)
+            s->rim_tri[3 * j + q] = rim[fv[q]];
+    }
+    free(rim);
     *out = s;
     return SD_OK;
 }
@@ -549,7 +574,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                  R12 = k->R.m[1][2], R20 = k->R.m[2][0], R21 = k->R.m[2][1], R22 = k->R.m[2][2];
     const double T0 = k->t[0], T1 = k->t[1], T2 = k->t[2];
     const double lam = p->lambda, xt = p->tangent_fraction, pc_ = p->c, ph = p->h, damp = p->damping, mu = p->mu,
-                 vbar = p->vbar;
+                 vbar = p->vbar, fade = p->rim_fade;
     const int nonlin = p->nonlinear;
     const int moving = damp > 0 || mu > 0;
     const double ax = k->a.x, ay = k->a.y, az = k->a.z, wx = k->w.x, wy = k->w.y, wz = k->w.z, bx = k->b.x,
@@ -562,6 +587,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * slots), which the force loop without friction takes in lanes. */
     enum { CHUNK = 128 };
     size_t ai[CHUNK + SLOTS];
+    uint32_t ali[CHUNK + SLOTS];    /* the slave triangle (leaf order) each active element's ray hit */
     int apart[CHUNK + SLOTS];
     double au[CHUNK + SLOTS], aA[CHUNK + SLOTS], aC[3][CHUNK + SLOTS], an[3][CHUNK + SLOTS];
     double F[3] = {0, 0, 0}, M[3] = {0, 0, 0}, cop[3] = {0, 0, 0}, fn_sum = 0, area = 0, pen_area = 0, max_pen = 0;
@@ -598,7 +624,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * element order to the force loop's arrays. */
     for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
         size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
-        uint32_t wi[CHUNK];
+        uint32_t wi[CHUNK], wli[CHUNK];
         int wnt[CHUNK];
         unsigned char wmode[CHUNK], wok[CHUNK];
         /* the results of work item w go to hit_single's buffers (at wq[w]) or,
@@ -768,6 +794,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 li = h.lback;
                 u = h.bback;
             }
+            wli[w] = li;
             const double *nf = tfn + 3 * (size_t)li;
             const double cs = n[0] * nf[0] + n[1] * nf[1] + n[2] * nf[2];     /* cos of the angle, negated */
             double A = e[6];
@@ -821,6 +848,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 }
                 for (size_t l = 0; l < c; l++) {
                     ai[na + l] = wi[w + l];
+                    ali[na + l] = pc->first[wi[w + l]];     /* hit_single tests that one triangle */
                     apart[na + l] = 0;
                 }
                 if (c == 4)
@@ -834,11 +862,39 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             if (!wok[w])
                 continue;
             ai[na] = wi[w];
+            ali[na] = wli[w];
             if (na < w) {
                 apart[na] = apart[w];
                 active_take(&act, na, &act, w, 1);
             }
             na++;
+        }
+        if (fade > 0) {
+            /* the rim fade (contact.h): A_k times the weights of the master centroid's and the
+             * hit's distances from their rims; the hit's interpolated over its triangle from the
+             * vertices' (capped at the fade width, where the weight is 1 anyway) */
+            size_t k = 0;
+            for (size_t j = 0; j < na; j++) {
+                const double *rr = ray + 12 * (size_t)ali[j], *dv = S->rim_tri + 3 * (size_t)ali[j];
+                double q[3];
+                for (int c = 0; c < 3; c++)
+                    q[c] = aC[c][j] - au[j] * an[c][j] - rr[c];     /* the hit C_e - u n_e, from v0 */
+                double b1 = rr[6] * q[0] + rr[7] * q[1] + rr[8] * q[2], b2 = rr[9] * q[0] + rr[10] * q[1] + rr[11] * q[2];
+                double dist = (1 - b1 - b2) * fmin(dv[0], fade) + b1 * fmin(dv[1], fade) + b2 * fmin(dv[2], fade);
+                double wgt = contact_rim_weight(dist, fade) * contact_rim_weight(Ms->rim_elem[ai[j]], fade);
+                if (!(wgt > 0))
+                    continue;
+                ai[k] = ai[j];
+                apart[k] = apart[j];
+                au[k] = au[j];
+                aA[k] = aA[j] * wgt;
+                for (int c = 0; c < 3; c++) {
+                    aC[c][k] = aC[c][j];
+                    an[c][k] = an[c][j];
+                }
+                k++;
+            }
+            na = k;
         }
         int tn[CHUNK + SLOTS];
         if (!(mu > 0)) {

@@ -32,6 +32,19 @@
  * meshes (tests/test_contact.c prints both tables) and costs about a third
  * more time per evaluation (the rays also look r_e behind the centroid).
  *
+ * Rim fade (option rim_fade, off by default; the pipeline's constants turn
+ * it on): the patches are cartilage cropped near the other bone (SPEC §3),
+ * so their rims are cuts, not the cartilage's end. By SPEC §6.1's rule an
+ * element whose ray slides off the slave's rim while penetrating drops its
+ * whole force at once, a jump that makes the integrator fail its error test
+ * again and again (most of the failed steps of the phantom's flexion).
+ * With a fade width w > 0, A_k is multiplied by the weights of the master
+ * centroid's and of the hit point's distance from their surfaces' rims
+ * (the vertices' distances from the boundary edges, interpolated over the
+ * triangle): 0 at a rim, 1 from w inward, continuous between
+ * (contact_rim.h). Elements farther than w from both rims are unchanged;
+ * elements whose weight is 0 are not active.
+ *
  * Units: mm, N, s, rad. No global state; evaluation allocates nothing and
  * cannot fail, so it is safe to call from an integrator's right-hand side. */
 #ifndef SADDLE_CONTACT_H
@@ -59,6 +72,9 @@ typedef struct {
     double search_distance; /* longest ray, mm */
     int partial_elements;   /* 1: an element partly in contact integrates its penetration over the
                              * part in contact (see below); 0 (default): its centroid alone decides */
+    double rim_fade;        /* mm; 0 (default): off. Else an element's force (and A_k) is weighed by
+                             * contact_rim_weight of the distance from each surface's rim, at the master
+                             * centroid and at the ray's hit on the slave (see below) */
     int lanes;              /* the passes' SIMD width: 0 (default) the widest the processor has (4 with
                              * AVX2, else 2), 2 the x86-64 baseline; the same bits either way */
 } contact_params;

@@ -120,5 +120,6 @@ json_t *contact_params_json(const contact_params *p)
     json_object_set_new(o, "friction_regularisation_velocity_mm_per_s", json_real(p->vbar));
     json_object_set_new(o, "search_distance_mm", json_real(p->search_distance));
     json_object_set_new(o, "partial_elements", json_boolean(p->partial_elements));
+    json_object_set_new(o, "rim_fade_mm", json_real(p->rim_fade));
     return o;
 }

@@ -141,6 +141,11 @@ static sd_status load_contact(const json_t *root, const char *model_file, model 
     if (pe && !json_is_boolean(pe))
         return sd_fail(err, SD_EDATA, "%s: contact.partial_elements must be true or false", where);
     p->partial_elements = json_is_true(pe);
+    /* Optional too: the rim fade's width, off when absent. */
+    const json_t *rf = json_object_get(o, "rim_fade_mm");
+    if (rf && !json_is_number(rf))
+        return sd_fail(err, SD_EDATA, "%s: contact.rim_fade_mm must be a number of mm", where);
+    p->rim_fade = rf ? json_number_value(rf) : 0;
     /* Optional too: each cartilage layer's thickness; absent, the law's 2h stands for both layers. */
     const json_t *ct = json_object_get(o, "cartilage_thickness_mm");
     if (ct && !(json_is_number(ct) && json_number_value(ct) > 0 && json_number_value(ct) <= 10))

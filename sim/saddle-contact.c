@@ -43,6 +43,8 @@ static void usage(void)
            "  --partial-elements on|off\n"
            "                       an element partly in contact integrates its penetration over\n"
            "                       the part in contact (sim/contact.h) [constants: off]\n"
+           "  --rim-fade W         weigh elements within W mm of a surface's rim down to 0 at the\n"
+           "                       rim (sim/contact.h); 0: off [constants]\n"
            "  --velocity VX,VY,VZ  override the pose file's velocity, mm/s\n"
            "  --angular-velocity WX,WY,WZ\n"
            "                       override the pose file's angular velocity, rad/s\n"
@@ -175,6 +177,7 @@ int main(int argc, char **argv)
                                          {"damping", required_argument, 0, 'd'},
                                          {"search-distance", required_argument, 0, 's'},
                                          {"partial-elements", required_argument, 0, 'p'},
+                                         {"rim-fade", required_argument, 0, 'F'},
                                          {"velocity", required_argument, 0, 'v'},
                                          {"angular-velocity", required_argument, 0, 'w'},
                                          {"repeat", required_argument, 0, 'n'},
@@ -186,7 +189,7 @@ int main(int argc, char **argv)
                                          {0, 0, 0, 0}};
     const char *constants_path = NULL, *report_path = NULL;
     int law = -1, mode = -1, partial = -1, have_v = 0, have_w = 0;
-    double mu = -1, damping = -1, search = -1, vel[3], ang[3];
+    double mu = -1, damping = -1, search = -1, fade = -1, vel[3], ang[3];
     long repeat = 0, threads = 1;
     double walk[2] = {0.002, 0.002}, radius = 0.05;
     opterr = 0;
@@ -227,6 +230,10 @@ int main(int argc, char **argv)
             if (strcmp(optarg, "on") && strcmp(optarg, "off"))
                 return cli_usage(VERB, "--partial-elements: expected on or off, got \"%s\"", optarg);
             partial = !strcmp(optarg, "on");
+            break;
+        case 'F':
+            if (cli_double(optarg, &fade) || !(fade >= 0))
+                return cli_usage(VERB, "--rim-fade: expected a number of mm >= 0, got \"%s\"", optarg);
             break;
         case 'v':
             if (cli_doubles(optarg, vel, 3))
@@ -301,6 +308,8 @@ int main(int argc, char **argv)
             p.damping = damping;
         if (search > 0)
             p.search_distance = search;
+        if (fade >= 0)
+            p.rim_fade = fade;
         s = contact_read_motion(pose_path, &mo, &err);
     }
     if (!s) {

@@ -9,6 +9,9 @@
  *     (counted), master/slave vs two-pass on congruent surfaces within 2 %;
  *  3. friction: eq. 2.39 continuous at v-bar and 0 at rest; a sliding
  *     patch feels mu F_n against its sliding velocity; damping d A du/dt;
+ *  the rim fade (an option, sim/contact.h): the rim distances of a square
+ *  exact, a patch sliding off the slave's edge against the weights' sum,
+ *  continuous where the rule of SPEC §6.1 jumps, the same with the cache;
  *  and the hand-written tree against CGAL's AABB_tree face by face, the
  *  coherence cache giving bit-identical results along a random walk (two
  *  radii), and the cache's lower bounds of its candidates' distances
@@ -25,6 +28,7 @@
 #include "contact_bvh.h"
 #include "contact_cgal.h"
 #include "contact_law.h"
+#include "contact_rim.h"
 #include "mesh.h"
 #include "tables.h"
 
@@ -33,6 +37,11 @@
 #endif
 
 /* ---------------------------------------------------------------- meshes */
+
+static double square_rim(double x, double y, double half)
+{
+    return half - fmax(fabs(x), fabs(y));
+}
 
 /* Geodesic sphere: every face of an icosahedron split into n^2 triangles
  * (class I, frequency n; edge ~ 1.1 R / n), points shared exactly along the
@@ -995,6 +1004,96 @@ static void test_params(void)
     CHECK(contact_params_check(&q, &err) == SD_EUSAGE);
 }
 
+/* The rim fade: a 4 x 4 mm master (MC1, z = 0, normal -z) pressed delta
+ * into a 10 x 10 mm slave (TZ below, normal +z) and slid along x off the
+ * slave's edge at x = 5. Both grids have 0.25 mm cells, so the fade width
+ * w = 0.5 mm ends on grid lines and the vertices' distances interpolate
+ * the exact distance (5 - x near that edge) without error: each element
+ * adds c A_k delta s(d_M / w) s(d_S / w), d_M the mean of its vertices'
+ * distances from the master's rim (2 - max(|x|, |y|)), d_S the exact
+ * distance of its ray's hit from the slave's. */
+static void test_rim_fade(void)
+{
+    printf("\n1e. rim fade (w = 0.5 mm): a 4 x 4 mm patch slid off a 10 x 10 mm one, pressed 0.2 mm\n");
+    mesh a = {0}, b = {0};
+    double z = 0;
+    grid(&a, plane_z, &z, -2, 2, -2, 2, 16, 16, -1);
+    grid(&b, plane_z, &z, -5, 5, -5, 5, 40, 40, 1);
+    sd_error err;
+    double *ra = malloc(a.nv * sizeof *ra), *rb = malloc(b.nv * sizeof *rb), worst_d = 0;
+    CHECK(contact_rim_distance(&a, "a", ra, &err) == SD_OK && contact_rim_distance(&b, "b", rb, &err) == SD_OK);
+    for (size_t v = 0; v < b.nv; v++)
+        worst_d = fmax(worst_d, fabs(rb[v] - square_rim(b.v[3 * v], b.v[3 * v + 1], 5)));
+    printf("   rim distances of the slave's vertices: largest error %.1e mm\n", worst_d);
+    CHECK(worst_d < 1e-12);
+    mesh sp = {0};
+    geosphere(&sp, 5, 4, 0);
+    double *rs = malloc(sp.nv * sizeof *rs);
+    CHECK(contact_rim_distance(&sp, "sphere", rs, &err) == SD_OK && isinf(rs[0]) && isinf(rs[sp.nv - 1]));  /* closed */
+    free(rs);
+    contact_surface *sa = surf(&a, "mc1 patch"), *sb = surf(&b, "tz patch");
+    contact_params p = P;
+    p.nonlinear = 0;
+    p.mode = CONTACT_MC1_MASTER;
+    p.damping = 0;
+    const double w = 0.5, delta = 0.2;
+    contact_cache *cache = NULL;
+    CHECK(contact_cache_new(sa, sb, 0.05, &cache, &err) == SD_OK);
+    double worst = 0, jump_fade = 0, jump_rule = 0, prev_fade = NAN, prev_rule = NAN, mid = NAN, cached_worst = 0;
+    printf("   %-6s %-11s %-11s %s\n", "x mm", "fade N", "weights N", "rule N");
+    for (int k = 0; k <= 320; k++) {
+        double X = 0.025 * k;
+        contact_motion m = {xform_make(mat3_identity(), vec3_make(X, 0, -delta)), {0, 0, 0}, {0, 0, 0}};
+        contact_result rf, rr, rc;
+        p.rim_fade = w;
+        contact_eval(sa, sb, &p, &m, NULL, &rf, NULL);
+        contact_eval(sa, sb, &p, &m, cache, &rc, NULL);
+        p.rim_fade = 0;
+        contact_eval(sa, sb, &p, &m, NULL, &rr, NULL);
+        double want = 0;
+        for (size_t f = 0; f < a.nf; f++) {
+            const uint32_t *t = a.f + 3 * f;
+            double cx = 0, cy = 0, dm = 0;
+            for (int q = 0; q < 3; q++) {
+                cx += a.v[3 * t[q]] / 3;
+                cy += a.v[3 * t[q] + 1] / 3;
+                dm += square_rim(a.v[3 * t[q]], a.v[3 * t[q] + 1], 2) / 3;
+            }
+            double ds = fmin(w, square_rim(cx + X, cy, 5));
+            want += P.c * (0.25 * 0.25 / 2) * delta * contact_rim_weight(dm, w) * contact_rim_weight(ds, w);
+        }
+        double e = fabs(rf.force.z - want);
+        worst = fmax(worst, e);
+        cached_worst = fmax(cached_worst, fabs(rc.force.z - rf.force.z));
+        if (k > 0) {
+            jump_fade = fmax(jump_fade, fabs(rf.force.z - prev_fade));
+            jump_rule = fmax(jump_rule, fabs(rr.force.z - prev_rule));
+        }
+        prev_fade = rf.force.z;
+        prev_rule = rr.force.z;
+        if (k == 0)
+            mid = rf.force.z;
+        if (k % 40 == 0 || (k >= 110 && k <= 130 && k % 4 == 0))
+            printf("   %-6.3f %-11.6f %-11.6f %.6f\n", X, rf.force.z, want, rr.force.z);
+    }
+    printf("   fade against the sum of the weights: largest difference %.1e N; with the cache %.1e N\n", worst,
+           cached_worst);
+    printf("   largest change between offsets 0.025 mm apart: fade %.4f N, the rule of SPEC 6.1 %.4f N\n", jump_fade,
+           jump_rule);
+    CHECK(worst < 1e-9 * mid);
+    CHECK(cached_worst < 1e-9 * mid);
+    CHECK(jump_fade < 0.25 * jump_rule);
+    CHECK(prev_fade == 0 && prev_rule == 0);      /* off the slave at x = 8 */
+    contact_cache_free(cache);
+    contact_surface_free(sa);
+    contact_surface_free(sb);
+    free(ra);
+    free(rb);
+    mesh_free(&a);
+    mesh_free(&b);
+    mesh_free(&sp);
+}
+
 int main(void)
 {
     setvbuf(stdout, NULL, _IOLBF, 0);
@@ -1005,11 +1104,14 @@ int main(void)
     CHECK(constants_read(path, &constants, &err) == SD_OK);
     CHECK(contact_params_load(constants, path, &P, &err) == SD_OK);
     json_decref(constants);
+    CHECK(P.rim_fade > 0);      /* the constants turn the rim fade on; the tests of SPEC's rule turn it off */
+    P.rim_fade = 0;
     test_params();
     test_sphere();
     test_flat();
     test_partial();
     test_law();
+    test_rim_fade();
     test_consistency();
     test_congruent();
     test_friction();

@@ -123,9 +123,9 @@ def main():
     bad([path("nan.ply"), path("tz.ply"), path("pose.json")], "nan.ply", "non-finite coordinate")
     bad([path("missing.ply"), path("tz.ply"), path("pose.json")], "missing.ply", "missing file")
 
-    # good input: flat patches, every output
+    # good input: flat patches, every output; SPEC 6.1's rule (--rim-fade 0) for the analytic values
     rep = path("report.json")
-    p = run("--law", "linear", "--report", rep, path("mc1.ply"), path("tz.ply"), path("pose.json"))
+    p = run("--law", "linear", "--rim-fade", 0, "--report", rep, path("mc1.ply"), path("tz.ply"), path("pose.json"))
     check(p.returncode == 0 and p.stderr == "", "flat patches: exit 0, nothing on stderr (%r)" % p.stderr[:200])
     out = json.loads(p.stdout) if p.returncode == 0 else {}
     keys = ["active_elements", "tangent_continued_elements", "contact_area_mm2", "max_penetration_mm",
@@ -148,21 +148,30 @@ def main():
     check(r.get("stage") == "saddle-contact" and r["parameters"].get("law") == "linear" and
           r["summary"].get("force_N") == out.get("force_N") and "pose" in r["inputs"],
           "report: stage, parameters, inputs and the result")
-    p2 = run("--law", "linear", path("mc1.ply"), path("tz.ply"), path("pose.json"))
+    p2 = run("--law", "linear", "--rim-fade", 0, path("mc1.ply"), path("tz.ply"), path("pose.json"))
     check(p2.stdout == p.stdout, "deterministic output")
-    p = run(path("mc1.ply"), path("tz.ply"), path("pose.json"))
+    p = run("--rim-fade", 0, path("mc1.ply"), path("tz.ply"), path("pose.json"))
     out = json.loads(p.stdout)
     want = -2 * h * c * 100 * math.log(1 - d / (2 * h))
     check(abs(out["force_N"][2] - want) < 1e-9 * want, "nonlinear default: F_z %.9f N = -2hcA ln(1 - d/2h) %.9f N" %
           (out["force_N"][2], want))
+    # the constants' rim fade w: the patches' rims (both at the same place) carry less; at least the
+    # part farther than 2w from them (a mesh's band of w plus one cell) carries all
+    rep2 = path("report-fade.json")
+    out = json.loads(run("--report", rep2, path("mc1.ply"), path("tz.ply"), path("pose.json")).stdout)
+    with open(rep2) as fp:
+        w = json.load(fp)["parameters"].get("rim_fade_mm", 0)
+    inner = -2 * h * c * (10 - 4 * w) ** 2 * math.log(1 - d / (2 * h))
+    check(w > 0 and inner < out["force_N"][2] < want, "rim fade %.2f mm (constants): F_z %.4f N between %.4f N "
+          "(all of the inner %.2f mm square) and %.4f N" % (w, out["force_N"][2], inner, 10 - 4 * w, want))
     # tangent continuation, counted
     cp.write_pose(path("deep.json"), cp.rigid(np.eye(3), (0, 0, -1.95)))
-    out = json.loads(run(path("mc1.ply"), path("tz.ply"), path("deep.json")).stdout)
+    out = json.loads(run("--rim-fade", 0, path("mc1.ply"), path("tz.ply"), path("deep.json")).stdout)
     check(out["tangent_continued_elements"] == len(fm) + len(ft), "delta 1.95 mm: every element on the tangent "
           "(%d)" % out["tangent_continued_elements"])
     # moment about the MC1 origin: MC1 frame shifted, patch off-centre
     cp.write_pose(path("off.json"), cp.rigid(np.eye(3), (2.0, 0, -d)))
-    out = json.loads(run("--law", "linear", "--mode", "mc1-master", path("mc1.ply"), path("tz.ply"),
+    out = json.loads(run("--law", "linear", "--rim-fade", 0, "--mode", "mc1-master", path("mc1.ply"), path("tz.ply"),
                          path("off.json")).stdout)
     check(out["contact_area_mm2"] < 100 and abs(out["moment_Nmm"][0]) < 1e-9 and
           out["force_N"][2] > 0, "shifted patch: partial overlap %.3f mm^2, moment about MC1's origin %s" %
