@@ -22,6 +22,7 @@ struct contact_surface {
     double *tfn;            /* 3 per tree triangle (leaf order): its unit normal, fn of its face */
     double lo[3], hi[3];    /* box of the element centroids */
     double *rim_tri;        /* 3 per tree triangle (leaf order): its vertices' distances from the rim */
+    double *rim_min;        /* per tree triangle: the least of those three */
     double *rim_elem;       /* per element: the mean of its vertices' distances from the rim */
     contact_bvh bvh;
 };
@@ -99,6 +100,7 @@ void contact_surface_free(contact_surface *s)
     free(s->tfn);
     free(s->rim_tri);
     free(s->rim_elem);
+    free(s->rim_min);
     contact_bvh_free(&s->bvh);
     free(s);
 }
@@ -194,7 +196,8 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
     }
     s->tfn = malloc(3 * s->bvh.ntris * sizeof *s->tfn);
     s->rim_tri = malloc(3 * s->bvh.ntris * sizeof *s->rim_tri);
-    if (!s->tfn || !s->rim_tri) {
+    s->rim_min = malloc(s->bvh.ntris * sizeof *s->rim_min);
+    if (!s->tfn || !s->rim_tri || !s->rim_min) {
         free(rim);
         contact_surface_free(s);
         return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
@@ -204,6 +207,7 @@ sd_status contact_surface_new(const mesh *m, const char *name, contact_surface *
         memcpy(s->tfn + 3 * j, s->fn + 3 * (size_t)s->bvh.face[j], 3 * sizeof(double));
         for (int q = 0; q < 3; q++)
             s->rim_tri[3 * j + q] = rim[fv[q]];
+        s->rim_min[j] = fmin(fmin(rim[fv[0]], rim[fv[1]]), rim[fv[2]]);
     }
     free(rim);
     *out = s;
@@ -875,22 +879,31 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
              * vertices' (capped at the fade width, where the weight is 1 anyway) */
             size_t k = 0;
             for (size_t j = 0; j < na; j++) {
-                const double *rr = ray + 12 * (size_t)ali[j], *dv = S->rim_tri + 3 * (size_t)ali[j];
-                double q[3];
-                for (int c = 0; c < 3; c++)
-                    q[c] = aC[c][j] - au[j] * an[c][j] - rr[c];     /* the hit C_e - u n_e, from v0 */
-                double b1 = rr[6] * q[0] + rr[7] * q[1] + rr[8] * q[2], b2 = rr[9] * q[0] + rr[10] * q[1] + rr[11] * q[2];
-                double dist = (1 - b1 - b2) * fmin(dv[0], fade) + b1 * fmin(dv[1], fade) + b2 * fmin(dv[2], fade);
-                double wgt = contact_rim_weight(dist, fade) * contact_rim_weight(Ms->rim_elem[ai[j]], fade);
-                if (!(wgt > 0))
-                    continue;
-                ai[k] = ai[j];
-                apart[k] = apart[j];
-                au[k] = au[j];
-                aA[k] = aA[j] * wgt;
-                for (int c = 0; c < 3; c++) {
-                    aC[c][k] = aC[c][j];
-                    an[c][k] = an[c][j];
+                const double dm = Ms->rim_elem[ai[j]];
+                if (dm < fade || S->rim_min[ali[j]] < fade) {     /* else the weight is 1 */
+                    const double *rr = ray + 12 * (size_t)ali[j], *dv = S->rim_tri + 3 * (size_t)ali[j];
+                    double q[3];
+                    for (int c = 0; c < 3; c++)
+                        q[c] = aC[c][j] - au[j] * an[c][j] - rr[c];     /* the hit C_e - u n_e, from v0 */
+                    double b1 = rr[6] * q[0] + rr[7] * q[1] + rr[8] * q[2],
+                           b2 = rr[9] * q[0] + rr[10] * q[1] + rr[11] * q[2];
+                    double d0 = dv[0] < fade ? dv[0] : fade, d1 = dv[1] < fade ? dv[1] : fade,
+                           d2 = dv[2] < fade ? dv[2] : fade;
+                    double wgt = contact_rim_weight((1 - b1 - b2) * d0 + b1 * d1 + b2 * d2, fade) *
+                                 contact_rim_weight(dm, fade);
+                    if (!(wgt > 0))
+                        continue;
+                    aA[j] *= wgt;
+                }
+                if (k < j) {
+                    ai[k] = ai[j];
+                    apart[k] = apart[j];
+                    au[k] = au[j];
+                    aA[k] = aA[j];
+                    for (int c = 0; c < 3; c++) {
+                        aC[c][k] = aC[c][j];
+                        an[c][k] = an[c][j];
+                    }
                 }
                 k++;
             }
