@@ -33,7 +33,7 @@ static void usage(void)
            "angular velocity) are integrated by SUNDIALS IDA (BDF, the successor of the thesis's\n"
            "DASSL). OUT.csv gets one row per output time: the pose of MC1 in TZ, the Euler angles\n"
            "alpha (adduction +), beta (pronation +), gamma (flexion +) of the rotation since the start\n"
-           "(R(t) R(0)^T = Rx(alpha) Ry(beta) Rz(gamma), Table 3.5), velocities and every force\n"
+           "(R(0) R(t)^T = Rx(alpha) Ry(beta) Rz(gamma), Table 3.5), velocities and every force\n"
            "element's outputs. A long run shows its progress when stderr is a terminal.\n"
            "\n"
            "Options (defaults in brackets; [model] = MODEL.json's integrator section, which holds\n"

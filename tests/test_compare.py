@@ -54,7 +54,7 @@ def header():
 
 def sim_csv(path, t, pos, quat_wxyz, extra=None, rng=None):
     """A simulation CSV: times t (n), MC1 origins pos (n x 3), orientations
-    (n x 4, w x y z); the Euler columns from R(t) R(0)^T = Rx(a) Ry(b) Rz(g);
+    (n x 4, w x y z); the Euler columns from R(0) R(t)^T = Rx(a) Ry(b) Rz(g);
     columns named in extra (dict name -> n values) as given, all others
     random (rng) or 0. Returns the columns as a dict of arrays."""
     n = len(t)

@@ -6,7 +6,7 @@ saddle-assemble) in SADDLE_TMP, then saddle-equilibrium. Checked against
 truths computed here, independently of the C code:
 
 - the CSV: the columns of the shared format in model order, the output
-  grid, Euler angles recomputed from the quaternion columns (R(t) R(0)^T =
+  grid, Euler angles recomputed from the quaternion columns (R(0) R(t)^T =
   Rx Ry Rz), the muscles' alpha against the experiment's piecewise-linear
   profile, every ligament's r from the attachments and the pose and its
   force by eq. 3.64, the net force and moment as the sum of the contact
