@@ -48,6 +48,14 @@ double vec3_norm(vec3 a)
 
 double vec3_dist(vec3 a, vec3 b) { return vec3_norm(vec3_sub(a, b)); }
 
+double vec3_segment_dist(vec3 p, vec3 a, vec3 b)
+{
+    vec3 e = vec3_sub(b, a), q = vec3_sub(p, a);
+    double ee = vec3_dot(e, e), t = ee > 0 ? vec3_dot(q, e) / ee : 0;
+    t = t < 0 ? 0 : t > 1 ? 1 : t;
+    return vec3_norm(vec3_sub(q, vec3_scale(e, t)));
+}
+
 vec3 vec3_unit(vec3 a)
 {
     double n = vec3_norm(a);

@@ -19,6 +19,7 @@ double vec3_dot(vec3 a, vec3 b);
 vec3 vec3_cross(vec3 a, vec3 b);
 double vec3_norm(vec3 a);
 double vec3_dist(vec3 a, vec3 b);
+double vec3_segment_dist(vec3 p, vec3 a, vec3 b);   /* from p to the segment a-b */
 vec3 vec3_unit(vec3 a);                             /* zero stays zero */
 
 mat3 mat3_identity(void);

@@ -1,5 +1,7 @@
 #include "contact_rim.h"
 
+#include "geom.h"
+
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -8,26 +10,6 @@ static int cmp_u64(const void *a, const void *b)
 {
     uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
     return (x > y) - (x < y);
-}
-
-/* Distance from p to the segment a-b. */
-static double segment_distance(const double *p, const double *a, const double *b)
-{
-    double e[3], q[3], ee = 0, qe = 0;
-    for (int k = 0; k < 3; k++) {
-        e[k] = b[k] - a[k];
-        q[k] = p[k] - a[k];
-        ee += e[k] * e[k];
-        qe += q[k] * e[k];
-    }
-    double t = ee > 0 ? qe / ee : 0;
-    t = t < 0 ? 0 : t > 1 ? 1 : t;
-    double d2 = 0;
-    for (int k = 0; k < 3; k++) {
-        double r = q[k] - t * e[k];
-        d2 += r * r;
-    }
-    return sqrt(d2);
 }
 
 sd_status contact_rim_distance(const mesh *m, const char *name, double *dist, sd_error *err)
@@ -55,8 +37,10 @@ sd_status contact_rim_distance(const mesh *m, const char *name, double *dist, sd
     for (size_t v = 0; v < m->nv; v++) {
         double best = INFINITY;
         for (size_t k = 0; k < nb; k++) {
-            double d = segment_distance(m->v + 3 * v, m->v + 3 * (size_t)(key[k] >> 32),
-                                        m->v + 3 * (size_t)(key[k] & 0xffffffffu));
+            const double *p = m->v + 3 * v, *a = m->v + 3 * (size_t)(key[k] >> 32),
+                         *b = m->v + 3 * (size_t)(key[k] & 0xffffffffu);
+            double d = vec3_segment_dist(vec3_make(p[0], p[1], p[2]), vec3_make(a[0], a[1], a[2]),
+                                         vec3_make(b[0], b[1], b[2]));
             best = d < best ? d : best;
         }
         dist[v] = best;

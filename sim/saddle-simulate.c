@@ -74,6 +74,8 @@ static void usage(void)
            "                       velocity (rad/s, MC1 frame) [at rest]\n"
            "  --leave-distance MM  MC1 has left the joint when no contact element is active and\n"
            "                       its origin is more than MM from where it started [5]\n"
+           "  --collapse-length MM a muscle string whose attachments come closer than MM has\n"
+           "                       collapsed (its line of action has no direction there) [0.5]\n"
            "  --keep-going         do not stop at the first physiology problem\n"
            "  --allow-partial      a run that stops early (a physiology problem or an integrator\n"
            "                       failure) exits 0 once its report (--report, required) and\n"
@@ -137,6 +139,7 @@ static json_t *parameters_json(const model *m, const simulate_options *o, const 
                                                                                  m->body.gravity.y,
                                                                                  m->body.gravity.z}, 3));
     json_object_set_new(p, "leave_distance_mm", json_real(o->leave_distance));
+    json_object_set_new(p, "collapse_length_mm", json_real(o->collapse_length));
     json_object_set_new(p, "keep_going", json_boolean(o->keep_going));
     json_object_set_new(p, "cache_radius_mm", json_real(o->cache_radius));
     json_object_set_new(p, "threads", json_integer(o->threads));
@@ -154,7 +157,7 @@ static json_t *parameters_json(const model *m, const simulate_options *o, const 
 int main(int argc, char **argv)
 {
     enum { O_EQ = 256, O_REPORT, O_DURATION, O_OUTSTEP, O_RTOL, O_ATOL, O_ATOL_LEN, O_ATOL_ANG, O_H0, O_HMAX,
-           O_ORDER, O_JAC, O_LAW, O_MU, O_LIG, O_DAMP, O_PARTIAL_EL, O_NOCONTACT, O_OFFSET, O_VEL, O_LEAVE, O_KEEP,
+           O_ORDER, O_JAC, O_LAW, O_MU, O_LIG, O_DAMP, O_PARTIAL_EL, O_NOCONTACT, O_OFFSET, O_VEL, O_LEAVE, O_COLLAPSE, O_KEEP,
            O_PARTIAL, O_CACHE, O_THREADS, O_EXACT, O_NOPROG, O_HELP };
     static const struct option opts[] = {{"equilibrium", required_argument, 0, O_EQ},
                                          {"report", required_argument, 0, O_REPORT},
@@ -177,6 +180,7 @@ int main(int argc, char **argv)
                                          {"start-offset", required_argument, 0, O_OFFSET},
                                          {"start-velocity", required_argument, 0, O_VEL},
                                          {"leave-distance", required_argument, 0, O_LEAVE},
+                                         {"collapse-length", required_argument, 0, O_COLLAPSE},
                                          {"keep-going", no_argument, 0, O_KEEP},
                                          {"allow-partial", no_argument, 0, O_PARTIAL},
                                          {"cache-radius", required_argument, 0, O_CACHE},
@@ -187,7 +191,7 @@ int main(int argc, char **argv)
                                          {0, 0, 0, 0}};
     const char *eq_path = NULL, *report_path = NULL;
     double duration = 0, outstep = 0, rtol = 0, atol = 0, atol_len = 0, atol_ang = 0, h0 = 0, hmax = 0;
-    double damping = -1, leave = 5, radius = 0.2;
+    double damping = -1, leave = 5, radius = 0.2, collapse = 0.5;
     double offset[6] = {0, 0, 0, 0, 0, 0}, vel[6] = {0, 0, 0, 0, 0, 0};
     long order = 5, threads = 1;
     int jac = INTEGRATE_JAC_ANALYTIC, partial_el = -1, no_contact = 0, exact = 0, keep_going = 0, progress = 1;
@@ -215,6 +219,10 @@ int main(int argc, char **argv)
         case O_H0: target = &h0, what = "--initial-step: expected a positive number of s"; break;
         case O_HMAX: target = &hmax, what = "--max-step: expected a positive number of s"; break;
         case O_LEAVE: target = &leave, what = "--leave-distance: expected a positive number of mm"; break;
+        case O_COLLAPSE:
+            if (cli_double(optarg, &collapse) || !(collapse >= 0))
+                return cli_usage(VERB, "--collapse-length: expected a number of mm >= 0, got \"%s\"", optarg);
+            break;
         case O_ORDER:
             if (cli_long(optarg, &order) || order < 1 || order > 5)
                 return cli_usage(VERB, "--max-order: expected 1..5, got \"%s\"", optarg);
@@ -333,6 +341,7 @@ int main(int argc, char **argv)
     o.max_order = (int)order;
     o.jacobian = (integrate_jacobian)jac;
     o.leave_distance = leave;
+    o.collapse_length = collapse;
     o.keep_going = keep_going;
     o.cache_radius = radius;
     o.threads = (int)threads;

@@ -16,6 +16,7 @@ simulate_options simulate_defaults(const model *m, const experiment *e)
     o.jacobian = INTEGRATE_JAC_ANALYTIC;
     o.max_order = 5;
     o.leave_distance = 5;
+    o.collapse_length = 0.5;
     /* 0.2 mm rather than contact.h's 0.05: at the integrator's 1e-4 s steps
      * a sliding MC1 renews every certificate within a few steps at 0.05
      * (cache hit rate 75-90 %), and a renewal costs ten warm evaluations of
@@ -99,7 +100,9 @@ typedef struct {
     simulate_result *r;
     mat3 R0;
     vec3 p0;
-    int seen_penetration, seen_left;
+    int seen_penetration, seen_left, seen_collapse;
+    vec3 *prev_dist;        /* each muscle string's MC1 point at the previous output row (TZ frame) */
+    int have_prev;
 } sim_run;
 
 static int wrench(double t, const rigid_state *s, vec3 *F, vec3 *M, void *user)
@@ -133,14 +136,19 @@ static int finite_state(const rigid_state *s)
     return 1;
 }
 
-static void problem(sim_run *run, const char *fmt, double t, double a, double b)
+static void problem_text(sim_run *run, double t, const char *what)
 {
     char buf[256];
-    char what[200];
-    snprintf(what, sizeof what, fmt, a, b);
     snprintf(buf, sizeof buf, "t = %.3f s: %s", t, what);
     json_array_append_new(run->r->problems, json_string(buf));
     run->r->physiological = 0;
+}
+
+static void problem(sim_run *run, const char *fmt, double t, double a, double b)
+{
+    char what[200];
+    snprintf(what, sizeof what, fmt, a, b);
+    problem_text(run, t, what);
 }
 
 static int output(long k, double t, const rigid_state *s, void *user)
@@ -212,6 +220,29 @@ static int output(long k, double t, const rigid_state *s, void *user)
                 r->final_offset, run->o->leave_distance);
         run->seen_left = stop = 1;
     }
+    /* a muscle's closest approach to its proximal point since the previous row, along the chord
+     * of its MC1 point's path (at 100 rad/s it moves a millimetre between rows and could pass the
+     * point unseen; the chord is within 0.03 mm of the arc there) */
+    size_t shortest = 0;
+    double closest = INFINITY;
+    for (size_t i = 0; i < m->n_mus; i++) {
+        const muscle_row *u = &m->mus[i];
+        vec3 x = xform_point(ms.pose, vec3_make(u->dist[0], u->dist[1], u->dist[2]));
+        vec3 p = vec3_make(u->prox[0], u->prox[1], u->prox[2]);
+        double d = run->have_prev ? vec3_segment_dist(p, run->prev_dist[i], x) : vec3_dist(p, x);
+        run->prev_dist[i] = x;
+        if (d < closest)
+            closest = d, shortest = i;
+    }
+    run->have_prev = 1;
+    if (closest < run->o->collapse_length && !run->seen_collapse) {
+        char what[200];
+        snprintf(what, sizeof what,
+                 "muscle %s collapsed: its MC1 point came within %.3g mm of its proximal point (limit %.3g mm)",
+                 m->mus[shortest].name, closest, run->o->collapse_length);
+        problem_text(run, t, what);
+        run->seen_collapse = stop = 1;
+    }
     return ferror(fp) ? 1 : stop && !run->o->keep_going;
 }
 
@@ -231,18 +262,24 @@ sd_status simulate_run(const model *m, const experiment *e, const simulate_optio
     sd_status s = experiment_check_muscles(e, m->mus, m->n_mus, e->name, err);
     if (s)
         return s;
-    if (!(o->duration > 0) || !isfinite(o->duration) || !(o->leave_distance > 0) || !(o->cache_radius >= 0))
+    if (!(o->duration > 0) || !isfinite(o->duration) || !(o->leave_distance > 0) || !(o->cache_radius >= 0) ||
+        !(o->collapse_length >= 0 && isfinite(o->collapse_length)))
         return sd_fail(err, SD_EUSAGE, "simulation: need a positive duration and leave distance");
     sim_run run = {.m = m, .e = e, .o = o, .csv = csv, .r = r};
     run.alpha = calloc(m->n_mus + 1, sizeof *run.alpha);
-    if (!run.alpha)
+    run.prev_dist = calloc(m->n_mus + 1, sizeof *run.prev_dist);
+    if (!run.alpha || !run.prev_dist) {
+        free(run.alpha);
+        free(run.prev_dist);
         return sd_fail(err, SD_EFAIL, "out of memory");
+    }
     if ((s = model_outputs_new(m, &run.out, err)) ||
         (m->contact_on && o->cache_radius > 0 &&
          ((s = contact_cache_new(m->mc1, m->tz, o->cache_radius, &run.cache, err)) ||
           (s = contact_cache_set_threads(run.cache, o->threads, err))))) {
         contact_cache_free(run.cache);
         free(run.alpha);
+        free(run.prev_dist);
         model_outputs_free(&run.out);
         return s;
     }
@@ -282,6 +319,7 @@ sd_status simulate_run(const model *m, const experiment *e, const simulate_optio
     contact_cache_free(run.cache);
     model_outputs_free(&run.out);
     free(run.alpha);
+    free(run.prev_dist);
     return s;
 }
 

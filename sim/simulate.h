@@ -25,7 +25,11 @@
  * time: a non-finite state; penetration beyond the cartilage (max
  * penetration > both layers, model.h's cartilage_depth); MC1 out of the joint (no
  * active contact element while its origin is more than leave_distance
- * from where it started). By default the run stops at the first. */
+ * from where it started); a muscle string whose attachments have come
+ * closer than collapse_length (its MC1 point on its proximal point: the
+ * point-to-point line of action has no direction there, and its force
+ * flips from side to side, which IDA can only follow with ever smaller
+ * steps). By default the run stops at the first. */
 #ifndef SADDLE_SIMULATE_H
 #define SADDLE_SIMULATE_H
 
@@ -43,6 +47,7 @@ typedef struct {
     integrate_jacobian jacobian;    /* [analytic] */
     int max_order;              /* [5] */
     double leave_distance;      /* mm [5] */
+    double collapse_length;     /* mm [0.5] */
     int keep_going;             /* go on after a physiology problem [0] */
     double cache_radius;        /* contact coherence cache, mm; 0: no cache [0.2] */
     int threads;                /* the contact's two passes on 1 or 2 threads (2 needs the cache) [1] */

@@ -181,6 +181,12 @@ static void test_vec3(void)
     CHECK_NEAR(vec3_norm(vec3_make(3e200, -4e200, 0)) / 5e200, 1.0, 1e-15);   /* no overflow */
     CHECK_NEAR(vec3_norm(vec3_make(0, 3e-200, 4e-200)) / 5e-200, 1.0, 1e-15); /* no underflow */
     CHECK_NEAR(vec3_dist(a, b), sqrt(25.0 + 9.0 + 6.25), 1e-15);
+    /* the segment from (0,0,0) to (2,0,0): beside its middle, beyond either end, a point segment */
+    vec3 s0 = vec3_make(0, 0, 0), s1 = vec3_make(2, 0, 0);
+    CHECK_NEAR(vec3_segment_dist(vec3_make(1.5, 3, 4), s0, s1), 5.0, 1e-15);
+    CHECK_NEAR(vec3_segment_dist(vec3_make(5, 4, 0), s0, s1), 5.0, 1e-15);
+    CHECK_NEAR(vec3_segment_dist(vec3_make(-3, 0, 4), s0, s1), 5.0, 1e-15);
+    CHECK_NEAR(vec3_segment_dist(vec3_make(3, 4, 0), s0, s0), 5.0, 1e-15);
     vec3 z = vec3_unit(vec3_make(0, 0, 0));
     CHECK(z.x == 0.0 && z.y == 0.0 && z.z == 0.0);
     CHECK(vdiff(vec3_unit(vec3_make(0, 0, -2)), vec3_make(0, 0, -1)) == 0.0);

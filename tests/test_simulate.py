@@ -463,9 +463,31 @@ def main():
             print("drift over 0.5 s at the equilibrium: %.3g deg, %.3g mm" % (deg, mm))
             check(deg < 0.01 and mm < 0.005, "drift < 0.01 deg and < 0.005 mm (acceptance 2)")
             check(load(path("drift.json"))["quaternion_norm_drift"] < 1e-9, "|q| drift < 1e-9 over 0.5 s")
+            check_collapse(T, eq_args, model_path, rest)
     if eq:
         check_attachment_shift(model_path, eq, flexion)
     return summary("test_simulate")
+
+
+def check_collapse(T, eq_args, model_path, rest):
+    """A muscle string whose attachments come closer than --collapse-length
+    stops the run as not physiological, naming it: at rest, a limit just
+    above the shortest string's r (from the CSV, whose r the checks above
+    verify from the attachments) stops at t = 0, one just below does not."""
+    names = [c[:-len("_strain")] for c in T.c if c.endswith("_strain")]
+    r0 = {n: T.a[0, T.c[n + "_r_mm"]] for n in names}
+    short = min(r0, key=r0.get)
+    p = simulate("--duration", "0.01", "--collapse-length", "%.9g" % (r0[short] * 1.001), "--report",
+                 path("collapse.json"), *eq_args, model_path, rest, path("collapse.csv"))
+    r = load(path("collapse.json"))
+    check(p.returncode == 1 and not r["complete"] and r["sim_s"] == 0 and r["problems"] and
+          ("muscle %s collapsed" % short) in r["problems"][0],
+          "--collapse-length just above %s's %.3f mm at rest: stopped at t = 0 naming it (%s)" %
+          (short, r0[short], r["problems"][0] if r["problems"] else ""))
+    p = simulate("--duration", "0.01", "--collapse-length", "%.9g" % (r0[short] * 0.999), "--report",
+                 path("collapse.json"), *eq_args, model_path, rest, path("collapse.csv"))
+    r = load(path("collapse.json"))
+    check(p.returncode == 0 and r["complete"] and not r["problems"], "just below it: the run completes")
 
 
 def check_attachment_shift(model_path, eq, flexion):
