@@ -172,7 +172,10 @@ def main():
     else:
         say("contact bench: Simbody peer not timed (%s)" % ("no closed phantom surfaces" if "cart_mc1" not in surf
                                                            else "peer-simbody-contact not built"))
-    say("contact bench: target 50 us per two-pass evaluation of the phantom patches (issue 5 acceptance 6)")
+    say("contact bench: target 50 us per two-pass evaluation of the phantom patches at the reference pose (issue 5 "
+        "acceptance 6): %.1f us with the cache warm (%s), %.0f us from cold, %.1f us (median) along the integrator "
+        "path; load average %.2f (this bench is 1 of it)" %
+        (t["warm"], "within" if t["warm"] <= 50 else "OVER", t["cold"], t["walk"], os.getloadavg()[0]))
 
 
 if __name__ == "__main__":
