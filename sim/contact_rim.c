@@ -1,10 +1,10 @@
 #include "contact_rim.h"
 
-#include "geom.h"
-
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+
+#include "spatial_grid.h"
 
 static int cmp_u64(const void *a, const void *b)
 {
@@ -24,27 +24,39 @@ sd_status contact_rim_distance(const mesh *m, const char *name, double *dist, sd
             key[3 * f + j] = a < b ? a << 32 | b : b << 32 | a;
         }
     qsort(key, ne, sizeof *key, cmp_u64);
-    /* the edges met once, compacted to the front */
+    /* the edges met once, as degenerate triangles (a, b, b): the grid's exact point-to-triangle
+     * distance is then the distance to the edge */
     size_t nb = 0;
+    uint32_t *seg = malloc((ne ? ne : 1) * sizeof *seg);
+    if (!seg) {
+        free(key);
+        return sd_fail(err, SD_EFAIL, "%s: out of memory", name);
+    }
     for (size_t i = 0; i < ne;) {
         size_t j = i + 1;
         while (j < ne && key[j] == key[i])
             j++;
-        if (j - i == 1)
-            key[nb++] = key[i];
+        if (j - i == 1) {
+            seg[3 * nb] = (uint32_t)(key[i] >> 32);
+            seg[3 * nb + 1] = seg[3 * nb + 2] = (uint32_t)(key[i] & 0xffffffffu);
+            nb++;
+        }
         i = j;
     }
-    for (size_t v = 0; v < m->nv; v++) {
-        double best = INFINITY;
-        for (size_t k = 0; k < nb; k++) {
-            const double *p = m->v + 3 * v, *a = m->v + 3 * (size_t)(key[k] >> 32),
-                         *b = m->v + 3 * (size_t)(key[k] & 0xffffffffu);
-            double d = vec3_segment_dist(vec3_make(p[0], p[1], p[2]), vec3_make(a[0], a[1], a[2]),
-                                         vec3_make(b[0], b[1], b[2]));
-            best = d < best ? d : best;
-        }
-        dist[v] = best;
-    }
     free(key);
-    return SD_OK;
+    if (nb == 0) {
+        for (size_t v = 0; v < m->nv; v++)
+            dist[v] = INFINITY;
+        free(seg);
+        return SD_OK;
+    }
+    sgrid g;
+    sd_status s = sgrid_build_triangles(&g, m->v, m->nv, seg, nb, err);
+    if (!s)
+        for (size_t v = 0; v < m->nv; v++)
+            sgrid_nearest_triangle(&g, m->v + 3 * v, INFINITY, &dist[v], NULL);
+    if (!s)
+        sgrid_free(&g);
+    free(seg);
+    return s;
 }
