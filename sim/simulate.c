@@ -238,7 +238,7 @@ static int output(long k, double t, const rigid_state *s, void *user)
     if (closest < run->o->collapse_length && !run->seen_collapse) {
         char what[200];
         snprintf(what, sizeof what,
-                 "muscle %s collapsed: its MC1 point came within %.3g mm of its proximal point (limit %.3g mm)",
+                 "muscle %s collapsed: its MC1 point came within %.3f mm of its proximal point (limit %.3g mm)",
                  m->mus[shortest].name, closest, run->o->collapse_length);
         problem_text(run, t, what);
         run->seen_collapse = stop = 1;

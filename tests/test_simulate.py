@@ -533,6 +533,47 @@ def check_attachment_shift(model_path, eq, flexion):
     check(turn > 20 and T.a[-1, T.c["flexion_deg"]] > 20,
           "shifted attachments: the flexors turn MC1's long axis palmar (%+.1f deg in the x-y plane) and that reads "
           "as flexion (%+.1f deg)" % (turn, T.a[-1, T.c["flexion_deg"]]))
+    check_collapse_chord(T, load(sm), seq, sm, flexion)
+
+
+def segment_dist(p, a, b):
+    e = b - a
+    t = np.clip(np.dot(p - a, e) / np.dot(e, e), 0, 1) if np.dot(e, e) > 0 else 0
+    return float(np.linalg.norm(p - a - t * e))
+
+
+def check_collapse_chord(T, model, eq, model_path, flexion):
+    """The collapse check looks along the chord of each MC1 point's path
+    between output rows, not only at the rows: from the CSV's poses and the
+    model's attachments (computed here), the muscle string and row interval
+    whose chord comes closest to its proximal point; a --collapse-length
+    between that chord distance and the string's distances at the rows
+    stops the run at the interval's end, naming it, with that distance."""
+    best = None
+    for sdef in model["muscles"]["strings"]:
+        p, dist = np.array(sdef["prox"]), np.array(sdef["dist"])
+        X = [R @ dist + t for R, t in (T.pose(i) for i in range(len(T.a)))]
+        for i in range(1, len(X)):
+            c = segment_dist(p, X[i - 1], X[i])
+            ends = min(np.linalg.norm(X[i - 1] - p), np.linalg.norm(X[i] - p))
+            if best is None or c < best[0]:
+                best = (c, ends, sdef["name"], T.a[i, T.c["t_s"]])
+    c, ends, name, t_end = best
+    if not ends - c > 0.01:
+        check(True, "collapse along the chord: no chord passes its point closer than its rows (%.3f vs %.3f mm): "
+              "not tested on this run" % (c, ends))
+        return
+    limit = 0.5 * (c + ends)
+    p = simulate("--duration", "0.3", "--collapse-length", "%.9g" % limit, "--report", path("chord.json"),
+                 "--equilibrium", eq, model_path, flexion, path("chord.csv"))
+    r = load(path("chord.json"))
+    said = r["problems"][0] if r["problems"] else ""
+    num = float(said.split("within ")[1].split(" mm")[0]) if "within " in said else float("nan")
+    check(p.returncode == 1 and abs(r["sim_s"] - t_end) < 1e-9 and ("muscle %s collapsed" % name) in said and
+          abs(num - c) < 1e-3 * max(c, 1),
+          "collapse along the chord: %s's MC1 point passes %.3f mm from its proximal point between rows (%.3f at "
+          "the rows); a limit of %.3f mm stops the run at t = %.3f s naming it (%s)" % (name, c, ends, limit, t_end,
+                                                                                    said))
 
 
 if __name__ == "__main__":
