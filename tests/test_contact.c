@@ -1026,6 +1026,61 @@ static void test_rim_fade(void)
         worst_d = fmax(worst_d, fabs(rb[v] - square_rim(b.v[3 * v], b.v[3 * v + 1], 5)));
     printf("   rim distances of the slave's vertices: largest error %.1e mm\n", worst_d);
     CHECK(worst_d < 1e-12);
+    /* the same square as a triangle soup (every face its own three vertices): the same distances */
+    mesh soup = {0};
+    mesh_alloc(&soup, 3 * b.nf, b.nf, &err);
+    for (size_t f = 0; f < b.nf; f++)
+        for (int q = 0; q < 3; q++) {
+            memcpy(soup.v + 3 * (3 * f + q), b.v + 3 * b.f[3 * f + q], 3 * sizeof(double));
+            soup.f[3 * f + q] = (uint32_t)(3 * f + q);
+        }
+    double *rs2 = malloc(soup.nv * sizeof *rs2), worst_s = 0;
+    CHECK(contact_rim_distance(&soup, "soup", rs2, &err) == SD_OK);
+    for (size_t v = 0; v < soup.nv; v++)
+        worst_s = fmax(worst_s, fabs(rs2[v] - square_rim(soup.v[3 * v], soup.v[3 * v + 1], 5)));
+    printf("   the same square as a triangle soup: largest error %.1e mm\n", worst_s);
+    CHECK(worst_s < 1e-12);
+    free(rs2);
+    mesh_free(&soup);
+    /* a spherical cap (R 10 mm to 40 deg, 12 x 48 cells; the grid leaves its seam and pole open too):
+     * against every vertex's distance to every edge of one face, found here by brute force */
+    mesh capm = {0};
+    const double cprm[1] = {10};
+    grid(&capm, cap, cprm, 0, 40 * M_PI / 180, 0, 2 * M_PI, 12, 48, 1);
+    double *rc = malloc(capm.nv * sizeof *rc), worst_c = 0;
+    CHECK(contact_rim_distance(&capm, "cap", rc, &err) == SD_OK);
+    size_t nrim = 0;
+    uint32_t (*rim)[2] = malloc(3 * capm.nf * sizeof *rim);
+    for (size_t f = 0; f < capm.nf; f++)
+        for (int j = 0; j < 3; j++) {
+            uint32_t a0 = capm.f[3 * f + j], a1 = capm.f[3 * f + (j + 1) % 3];
+            int uses = 0;
+            for (size_t g = 0; g < capm.nf; g++)
+                for (int q = 0; q < 3; q++) {
+                    uint32_t b0 = capm.f[3 * g + q], b1 = capm.f[3 * g + (q + 1) % 3];
+                    uses += (a0 == b0 && a1 == b1) || (a0 == b1 && a1 == b0);
+                }
+            if (uses == 1) {
+                rim[nrim][0] = a0;
+                rim[nrim++][1] = a1;
+            }
+        }
+    for (size_t v = 0; v < capm.nv; v++) {
+        double best = INFINITY;
+        const double *x = capm.v + 3 * v;
+        for (size_t k = 0; k < nrim; k++) {
+            const double *e0 = capm.v + 3 * rim[k][0], *e1 = capm.v + 3 * rim[k][1];
+            best = fmin(best, vec3_segment_dist(vec3_make(x[0], x[1], x[2]), vec3_make(e0[0], e0[1], e0[2]),
+                                                vec3_make(e1[0], e1[1], e1[2])));
+        }
+        worst_c = fmax(worst_c, fabs(rc[v] - best));
+    }
+    free(rim);
+    CHECK(nrim > 48);
+    printf("   rim distances on a spherical cap against brute force: largest difference %.1e mm\n", worst_c);
+    CHECK(worst_c < 1e-9);
+    free(rc);
+    mesh_free(&capm);
     mesh sp = {0};
     geosphere(&sp, 5, 4, 0);
     double *rs = malloc(sp.nv * sizeof *rs);
