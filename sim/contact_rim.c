@@ -18,6 +18,11 @@ typedef struct {
     uint32_t i;
 } vertex_ref;
 
+static int same_position(const double *p, const double *q)
+{
+    return p[0] == q[0] && p[1] == q[1] && p[2] == q[2];
+}
+
 static int cmp_position(const void *a, const void *b)
 {
     const vertex_ref *x = a, *y = b;
@@ -44,8 +49,7 @@ sd_status contact_rim_distance(const mesh *m, const char *name, double *dist, sd
         ref[v] = (vertex_ref){m->v + 3 * v, (uint32_t)v};
     qsort(ref, m->nv, sizeof *ref, cmp_position);
     for (size_t v = 0; v < m->nv; v++)
-        same[ref[v].i] = v > 0 && cmp_position(&(vertex_ref){ref[v].p, 0}, &(vertex_ref){ref[v - 1].p, 0}) == 0
-                             ? same[ref[v - 1].i] : ref[v].i;
+        same[ref[v].i] = v > 0 && same_position(ref[v].p, ref[v - 1].p) ? same[ref[v - 1].i] : ref[v].i;
     free(ref);
     for (size_t f = 0; f < m->nf; f++)
         for (int j = 0; j < 3; j++) {
