@@ -121,9 +121,7 @@ void icp_sym_eigen(int n, double a[6][6], double w[6], double v[6][6])
     memcpy(v, vv, sizeof vv);
 }
 
-/* Solve the SPD 6x6 system a x = b by Cholesky (a is overwritten); a tiny
- * ridge keeps a singular direction at zero motion. Returns 0 on failure. */
-static int solve6(double a[6][6], const double b[6], double x[6])
+int icp_solve6(double a[6][6], const double b[6], double x[6])
 {
     double tr = 0;
     for (int i = 0; i < 6; i++)
@@ -336,7 +334,7 @@ sd_status icp_run(const icp_target *tg, const icp_source *src, const icp_params 
         memcpy(A, H, sizeof A);
         for (int a = 0; a < 6; a++)
             mg[a] = -g[a];
-        if (!solve6(A, mg, x)) {
+        if (!icp_solve6(A, mg, x)) {
             st = sd_fail(err, SD_EDATA, "icp: singular normal equations (%zu pairs)", npair);
             break;
         }

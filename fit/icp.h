@@ -89,4 +89,8 @@ sd_status icp_run(const icp_target *tg, const icp_source *src, const icp_params 
  * eigenvalues ascending in w, eigenvectors as the columns of v. */
 void icp_sym_eigen(int n, double a[6][6], double w[6], double v[6][6]);
 
+/* Solve the SPD 6x6 system a x = b by Cholesky (a is overwritten); a tiny
+ * ridge keeps a singular direction at zero motion. Returns 0 on failure. */
+int icp_solve6(double a[6][6], const double b[6], double x[6]);
+
 #endif

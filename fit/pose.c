@@ -54,6 +54,9 @@ void pose_defaults(pose_params *p)
     p->tie_angle_deg = 5.0;
     p->threads = 1;
     icp_defaults(&p->icp);
+    label_fit_defaults(&p->label_fit);
+    p->label_max_deg = 2.0;
+    p->label_max_mm = 0.5;
 }
 
 void pose_result_free(pose_result *r)
@@ -463,6 +466,27 @@ sd_status pose_estimate(mesh *detail, mesh *reference, const pose_params *p, pos
             tmp[nt++] = ro[i].tie_angle * 180.0 / PI;
     }
     r->tie_angle_deg = median(tmp, (size_t)nt);
+
+    /* the detail image's own labels settle what the surfaces' voxel-scale
+     * errors leave open (pose_labels.h) */
+    r->icp_pose = r->pose;
+    if (p->labels) {
+        sd_error e4;
+        label_fit_result lf;
+        if (label_fit_refine(p->labels, p->label, &c.target, r->pose, &p->label_fit, &lf, &e4))
+            snprintf(r->label_note, sizeof r->label_note, "not applied: %.400s", e4.msg);
+        else if (lf.moved_deg > p->label_max_deg || lf.moved_mm > p->label_max_mm)
+            snprintf(r->label_note, sizeof r->label_note,
+                     "not applied: it moved the pose by %.2f deg, %.2f mm (limits %g deg, %g mm): the labels and "
+                     "the surfaces disagree", lf.moved_deg, lf.moved_mm, p->label_max_deg, p->label_max_mm);
+        else {
+            r->pose = lf.pose;
+            r->label_refined = 1;
+            rbar = xform_rot(lf.pose);
+            tbar = xform_trans(lf.pose);
+        }
+        r->label_fit = lf;
+    }
 
     /* the fit at the final pose */
     icp_params ev = p->icp;

@@ -32,6 +32,8 @@
 #include "geom.h"
 #include "icp.h"
 #include "mesh.h"
+#include "pose_labels.h"
+#include "volume.h"
 
 typedef struct {
     long samples;           /* pose samples per run [100000] */
@@ -56,6 +58,14 @@ typedef struct {
     xform start;            /* refine this pose by ICP only, no clustering */
     int threads;            /* runs in parallel; the result does not depend on it [1] */
     icp_params icp;
+    /* The detail image's labels (borrowed; NULL: none) and the bone's
+     * label: the averaged pose is then refined against them
+     * (pose_labels.h), unless that moves it by more than max_deg / max_mm
+     * (kept as a note: the labels and the surface disagree). */
+    const volume *labels;
+    int label;
+    label_fit_params label_fit;
+    double label_max_deg, label_max_mm;     /* [2, 0.5] */
 } pose_params;
 
 void pose_defaults(pose_params *p);
@@ -91,6 +101,11 @@ typedef struct {
     size_t detail_points, reference_points, icp_points;
     size_t index_size;
     double spacing, side_min, side_max, kernel;
+    /* the refinement against the detail labels (labels given) */
+    int label_refined;      /* applied to the pose */
+    label_fit_result label_fit;
+    xform icp_pose;         /* the pose before it */
+    char label_note[512];   /* why it was not applied (empty: it was, or no labels) */
     int ambiguous;
     char why[1024];
     /* per run, allocated (runs entries): angdist(R̄, R_i) in degrees and |t_i - t̄| */

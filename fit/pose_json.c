@@ -75,6 +75,27 @@ json_t *pose_result_json(const pose_result *r, const pose_params *p)
     json_object_set_new(d, "weak_direction_rotation_share", num(r->weak_rotation_share));
     json_object_set_new(d, "weak_rotation_axis", vec(r->weak_rotation));
     json_object_set_new(o, "diagnostics", d);
+    if (p->labels) {
+        const label_fit_result *l = &r->label_fit;
+        json_t *lf = json_object();
+        json_object_set_new(lf, "applied", json_boolean(r->label_refined));
+        json_object_set_new(lf, "note", r->label_note[0] ? json_string(r->label_note) : json_null());
+        json_object_set_new(lf, "label", json_integer(p->label));
+        json_object_set_new(lf, "boundary_voxels", json_integer((json_int_t)l->boundary_voxels));
+        json_object_set_new(lf, "used_voxels", json_integer((json_int_t)l->used));
+        json_object_set_new(lf, "wrong_side_voxels", json_integer((json_int_t)l->wrong_side));
+        json_object_set_new(lf, "outlier_voxels", json_integer((json_int_t)l->outliers));
+        json_object_set_new(lf, "tau_mm", num(l->tau_mm));
+        json_object_set_new(lf, "cut_mm", num(l->cut_mm));
+        json_object_set_new(lf, "moved_deg", num(l->moved_deg));
+        json_object_set_new(lf, "moved_mm", num(l->moved_mm));
+        json_object_set_new(lf, "steps", json_integer(l->steps));
+        json_object_set_new(lf, "converged", json_boolean(l->converged));
+        double m16[16];
+        xform_to_array(r->icp_pose, m16);
+        json_object_set_new(lf, "icp_matrix", jsonio_from_matrix4(m16));
+        json_object_set_new(o, "label_refinement", lf);
+    }
     if (r->runs > 0 && r->run_angle_deg) {
         json_object_set_new(o, "run_angle_deg", jsonio_from_vector(r->run_angle_deg, (size_t)r->runs));
         json_object_set_new(o, "run_shift_mm", jsonio_from_vector(r->run_shift_mm, (size_t)r->runs));

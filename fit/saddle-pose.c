@@ -43,6 +43,11 @@ static void usage(void)
            "  --index N          reference triples drawn for the index [1000000]\n"
            "  --icp-distance MM  final ICP pairing distance (trimming) [0.8]\n"
            "  --icp-spacing MM   spacing of the detail points of the final ICP [0.6]\n"
+           "  --labels FILE      the detail label volume (NIfTI, in the detail surface's mm):\n"
+           "                     refine the pose so that the bone's boundary voxel centres fall\n"
+           "                     inside the reference surface and their neighbours outside\n"
+           "                     (fit/pose_labels.h; needs --label) [off]\n"
+           "  --label N          the bone's label in FILE [none]\n"
            "  --threads N        runs in parallel (the output does not depend on it) [1]\n"
            "  --report FILE      JSON side file: inputs, parameters, summary, time [none]\n"
            "  --help             this text\n"
@@ -50,8 +55,9 @@ static void usage(void)
            "OUT.json: R, t, matrix (4x4), euler_deg (R = Rx Ry Rz), sd_deg, sd_mm, sem_deg,\n"
            "sem_mm, runs, seed, samples, icp_rms_mm, overlap, ambiguous and why (a warning for\n"
            "too few points, a near-symmetric shape, a poorly constrained motion, runs that\n"
-           "disagree or little overlap), diagnostics. The same inputs and seed give the same\n"
-           "output.\n"
+           "disagree or little overlap), diagnostics, label_refinement (with --labels: applied,\n"
+           "note, voxels used, on the wrong side and left out as outliers, how far it moved\n"
+           "the pose, icp_matrix before it). The same inputs and seed give the same output.\n"
            "Exit: 0 ok, 2 usage, 3 invalid input, 1 other.\n");
 }
 
@@ -75,12 +81,15 @@ int main(int argc, char **argv)
                                          {"icp-distance", required_argument, 0, 'd'},
                                          {"icp-spacing", required_argument, 0, 'c'},
                                          {"threads", required_argument, 0, 'T'},
+                                         {"labels", required_argument, 0, 'L'},
+                                         {"label", required_argument, 0, 'l'},
                                          {"report", required_argument, 0, 'R'},
                                          {"help", no_argument, 0, 'h'},
                                          {0, 0, 0, 0}};
     pose_params p;
     pose_defaults(&p);
-    const char *report_path = NULL, *prior_path = NULL, *start_path = NULL;
+    const char *report_path = NULL, *prior_path = NULL, *start_path = NULL, *labels_path = NULL;
+    long label = -1;
     long v;
     double x, band[2];
     opterr = 0;
@@ -147,17 +156,28 @@ int main(int argc, char **argv)
         case 'h':
             usage();
             return 0;
+        case 'L':
+            labels_path = optarg;
+            break;
+        case 'l':
+            if (cli_long(optarg, &v) || v < 1 || v > 65535)
+                return cli_usage(VERB, "--label: expected an integer 1..65535, got \"%s\"", optarg);
+            label = v;
+            break;
         default:
             return cli_usage(VERB, "unknown or incomplete option \"%s\"", argv[optind - 1]);
         }
     }
     if (argc - optind != 3)
         return cli_usage(VERB, "expected DETAIL.ply REFERENCE.ply OUT.json");
+    if (!labels_path != (label < 0))
+        return cli_usage(VERB, "--labels and --label go together");
     const char *det_path = argv[optind], *ref_path = argv[optind + 1], *out_path = argv[optind + 2];
 
     sd_error err;
     sd_error_clear(&err);
     mesh det = {0}, ref = {0};
+    volume labels = {0};
     pose_result res;
     memset(&res, 0, sizeof res);
     double t0 = now();
@@ -169,6 +189,15 @@ int main(int argc, char **argv)
     if (!s && start_path) {
         s = pose_start_read(start_path, &p.start, &err);
         p.have_start = !s;
+    }
+    if (!s && labels_path) {
+        s = volume_read(labels_path, &labels, &err);
+        if (!s && labels.type != VOLUME_LABEL)
+            s = sd_fail(&err, SD_EDATA, "%s: not a label volume (float data)", labels_path);
+        if (!s) {
+            p.labels = &labels;
+            p.label = (int)label;
+        }
     }
     if (!s)
         s = surf_read_mesh(det_path, &det, &err);
@@ -189,6 +218,8 @@ int main(int argc, char **argv)
             json_object_set_new(out, "prior", json_string(prior_path));
         if (start_path)
             json_object_set_new(out, "start", json_string(start_path));
+        if (labels_path)
+            json_object_set_new(out, "labels", json_string(labels_path));
         s = jsonio_write(out_path, out, &err);
     }
     if (!s && report_path) {
@@ -198,6 +229,8 @@ int main(int argc, char **argv)
         json_object_set_new(in, "reference", json_string(ref_path));
         if (prior_path)
             json_object_set_new(in, "prior", json_string(prior_path));
+        if (labels_path)
+            json_object_set_new(in, "labels", json_string(labels_path));
         json_t *par = report_parameters(r);
         json_object_set_new(par, "samples", json_integer(p.samples));
         json_object_set_new(par, "runs", json_integer(p.runs));
@@ -209,12 +242,16 @@ int main(int argc, char **argv)
         json_object_set_new(par, "icp_distance_mm", json_real(p.icp.min_dist));
         json_object_set_new(par, "icp_spacing_mm", json_real(p.icp_spacing));
         json_object_set_new(par, "threads", json_integer(p.threads));
+        if (labels_path)
+            json_object_set_new(par, "label", json_integer(label));
         json_t *sum = report_summary(r);
         const char *keys[] = {"sd_deg", "sd_mm", "sem_deg", "sem_mm", "icp_rms_mm", "overlap", "ambiguous", "why"};
         for (size_t k = 0; k < sizeof keys / sizeof *keys; k++)
             json_object_set(sum, keys[k], json_object_get(out, keys[k]));
         json_object_set(sum, "euler_deg", json_object_get(out, "euler_deg"));
         json_object_set(sum, "t", json_object_get(out, "t"));
+        if (labels_path)
+            json_object_set(sum, "label_refinement", json_object_get(out, "label_refinement"));
         json_object_set_new(sum, "seconds", json_real(seconds));
         s = report_write(r, report_path, &err);
         json_decref(r);
@@ -225,5 +262,6 @@ int main(int argc, char **argv)
     pose_result_free(&res);
     mesh_free(&det);
     mesh_free(&ref);
+    volume_free(&labels);
     return s ? cli_fail(VERB, &err) : 0;
 }
