@@ -31,9 +31,7 @@ sd_status icp_target_build(icp_target *t, const mesh *m, sd_error *err)
     return st;
 }
 
-/* From vertex `start`, step to the nearest 1-ring neighbour while that is
- * nearer to q: a local minimum of the distance over the mesh graph. */
-static size_t walk_nearest(const icp_target *t, const double q[3], size_t start, double *d2out)
+size_t icp_target_walk(const icp_target *t, const double q[3], size_t start, double *d2out)
 {
     size_t cur = start;
     const double *v = t->v + 3 * cur;
@@ -271,7 +269,7 @@ sd_status icp_run(const icp_target *tg, const icp_source *src, const icp_params 
                         continue;
                     prev[i] = (uint32_t)s0;
                 }
-                j = walk_nearest(tg, m + 3 * i, prev[i], &d2);
+                j = icp_target_walk(tg, m + 3 * i, prev[i], &d2);
                 prev[i] = (uint32_t)j;
                 if (d2 > dist * dist)
                     continue;

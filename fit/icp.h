@@ -50,6 +50,10 @@ typedef struct {
 } icp_target;
 
 sd_status icp_target_build(icp_target *t, const mesh *m, sd_error *err);
+/* From vertex `start`, step to the nearest 1-ring neighbour while that is
+ * nearer to q: a local minimum of the distance over the mesh graph (the
+ * nearest vertex when start is near it). Sets *d2 to its squared distance. */
+size_t icp_target_walk(const icp_target *t, const double q[3], size_t start, double *d2);
 void icp_target_free(icp_target *t);
 
 /* Detail points with normals (borrowed by icp_run). */

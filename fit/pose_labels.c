@@ -19,10 +19,16 @@ void label_fit_defaults(label_fit_params *p)
     p->max_steps = 40;
 }
 
-/* The boundary voxels' centres (detail mm) and sides (-1 bone, +1 not). */
+/* The boundary voxels' centres (detail mm), sides (-1 bone, +1 not) and
+ * weights: the number of their 6-neighbours of the other kind, so that each
+ * face between a bone voxel and another counts once on either side. (By
+ * voxels, a convex stretch of the surface has more voxels outside than
+ * inside, which pushes the surface in: 0.08 deg on test_pose_parts.c's
+ * bumpy bone.) */
 typedef struct {
     double *c;
     signed char *y;
+    unsigned char *w;
     size_t n;
     vec3 centroid;
 } boundary;
@@ -45,13 +51,15 @@ static sd_status boundary_collect(const volume *v, int label, int border, bounda
             for (size_t j = bd; j < v->dim[1] - bd; j++)
                 for (size_t i = bd; i < v->dim[0] - bd; i++) {
                     int in = is_label(v, label, i, j, k);
-                    if (is_label(v, label, i - 1, j, k) == in && is_label(v, label, i + 1, j, k) == in &&
-                        is_label(v, label, i, j - 1, k) == in && is_label(v, label, i, j + 1, k) == in &&
-                        is_label(v, label, i, j, k - 1) == in && is_label(v, label, i, j, k + 1) == in)
+                    int w = (is_label(v, label, i - 1, j, k) != in) + (is_label(v, label, i + 1, j, k) != in) +
+                            (is_label(v, label, i, j - 1, k) != in) + (is_label(v, label, i, j + 1, k) != in) +
+                            (is_label(v, label, i, j, k - 1) != in) + (is_label(v, label, i, j, k + 1) != in);
+                    if (!w)
                         continue;
                     if (pass) {
                         volume_to_mm(v, (double)i, (double)j, (double)k, b->c + 3 * n);
                         b->y[n] = in ? -1 : 1;
+                        b->w[n] = (unsigned char)w;
                     }
                     n++;
                 }
@@ -59,9 +67,11 @@ static sd_status boundary_collect(const volume *v, int label, int border, bounda
             cap = n;
             b->c = malloc((cap ? cap : 1) * 3 * sizeof *b->c);
             b->y = malloc(cap ? cap : 1);
-            if (!b->c || !b->y) {
+            b->w = malloc(cap ? cap : 1);
+            if (!b->c || !b->y || !b->w) {
                 free(b->c);
                 free(b->y);
+                free(b->w);
                 return sd_fail(err, SD_EFAIL, "label refinement: out of memory");
             }
         }
@@ -87,16 +97,27 @@ typedef struct {
 } label_eval;
 
 /* The loss at (R, T) and its Newton system in (rotation x rho about cbar,
- * translation). */
+ * translation). Each centre's nearest reference vertex: exact from the grid
+ * when `exact`, else by walking over the mesh from its last one (the poses
+ * of successive steps are micrometres apart); near[q] keeps it (SIZE_MAX:
+ * none within reach). */
 static void evaluate(const boundary *b, const icp_target *ref, mat3 R, vec3 T, vec3 cbar, double rho, double tau,
-                     double cut, double reach, label_eval *e)
+                     double cut, double reach, int exact, size_t *near, label_eval *e)
 {
     memset(e, 0, sizeof *e);
     const double capped = softplus_tau(cut, tau);
     for (size_t q = 0; q < b->n; q++) {
         vec3 x = vec3_add(mat3_apply(R, vec3_make(b->c[3 * q], b->c[3 * q + 1], b->c[3 * q + 2])), T);
         double xa[3] = {x.x, x.y, x.z}, d2;
-        size_t j = sgrid_nearest_point(&ref->grid, xa, reach, &d2);
+        size_t j;
+        if (exact) {
+            j = near[q] = sgrid_nearest_point(&ref->grid, xa, reach, &d2);
+        } else if (near[q] != SIZE_MAX) {
+            j = near[q] = icp_target_walk(ref, xa, near[q], &d2);
+            if (d2 > reach * reach)
+                continue;
+        } else
+            continue;
         if (j == SIZE_MAX)
             continue;
         const double *p = ref->v + 3 * j, *n = ref->n + 3 * j;
@@ -104,14 +125,15 @@ static void evaluate(const boundary *b, const icp_target *ref, mat3 R, vec3 T, v
         double m = -b->y[q] * s;        /* > 0: on the wrong side */
         e->used++;
         e->wrong += m > 0;
+        double w = b->w[q];
         if (m > cut) {
             e->outliers++;
-            e->loss += capped;
+            e->loss += w * capped;
             continue;
         }
-        e->loss += softplus_tau(m, tau);
+        e->loss += w * softplus_tau(m, tau);
         double sig = 1.0 / (1.0 + exp(-m / tau));
-        double ds = -b->y[q] * sig, h = sig * (1.0 - sig) / tau;
+        double ds = -b->y[q] * w * sig, h = w * sig * (1.0 - sig) / tau;
         double rx = x.x - cbar.x, ry = x.y - cbar.y, rz = x.z - cbar.z;
         double J[6] = {(ry * n[2] - rz * n[1]) / rho, (rz * n[0] - rx * n[2]) / rho, (rx * n[1] - ry * n[0]) / rho,
                        n[0], n[1], n[2]};
@@ -124,6 +146,63 @@ static void evaluate(const boundary *b, const icp_target *ref, mat3 R, vec3 T, v
     for (int a = 0; a < 6; a++)
         for (int c = a + 1; c < 6; c++)
             e->H[a][c] = e->H[c][a];
+}
+
+/* One scale of the refinement: an exact evaluation, then Newton steps
+ * (limited to step_max, halved while the loss rises) until a step is below
+ * 1e-9 or max_steps are spent. */
+typedef struct {
+    const boundary *b;
+    const icp_target *ref;
+    size_t *near;
+    double rho, cut, reach, step_max;
+    int max_steps;
+} label_stage;
+
+static sd_status stage_run(const label_stage *sg, double tau, mat3 *R, vec3 *T, label_eval *e, int *steps,
+                           int *converged, int label, sd_error *err)
+{
+    const boundary *b = sg->b;
+    vec3 cbar = vec3_add(mat3_apply(*R, b->centroid), *T);
+    evaluate(b, sg->ref, *R, *T, cbar, sg->rho, tau, sg->cut, sg->reach, 1, sg->near, e);
+    *converged = 0;
+    for (int k = 0; k < sg->max_steps; k++) {
+        if (e->used < MIN_VOXELS)
+            return sd_fail(err, SD_EDATA, "label refinement: %zu boundary voxels of label %d near the reference "
+                           "surface (need %d)", e->used, label, MIN_VOXELS);
+        double A[6][6], mg[6], x[6];
+        memcpy(A, e->H, sizeof A);
+        for (int a = 0; a < 6; a++)
+            mg[a] = -e->g[a];
+        if (!icp_solve6(A, mg, x))
+            return sd_fail(err, SD_EDATA, "label refinement: singular Newton system (%zu voxels)", e->used);
+        double move = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) + sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]);
+        double scale = move > sg->step_max ? sg->step_max / move : 1.0, taken = 0;
+        for (int half = 0; half < 8 && !taken; half++) {
+            vec3 w = vec3_make(scale * x[0] / sg->rho, scale * x[1] / sg->rho, scale * x[2] / sg->rho);
+            vec3 v = vec3_make(scale * x[3], scale * x[4], scale * x[5]);
+            mat3 dR = rot_exp(w);
+            mat3 Rn = mat3_orthonormalize(mat3_mul(dR, *R));
+            vec3 Tn = vec3_add(vec3_add(mat3_apply(dR, vec3_sub(*T, cbar)), cbar), v);
+            vec3 cn = vec3_add(mat3_apply(Rn, b->centroid), Tn);
+            label_eval en;
+            evaluate(b, sg->ref, Rn, Tn, cn, sg->rho, tau, sg->cut, sg->reach, 0, sg->near, &en);
+            if (en.loss <= e->loss * (1 + 1e-12) || scale * move < 1e-9) {
+                *R = Rn;
+                *T = Tn;
+                cbar = cn;
+                *e = en;
+                taken = scale * move;
+            } else
+                scale *= 0.5;
+        }
+        ++*steps;
+        if (!(taken >= 1e-9)) {
+            *converged = 1;
+            break;
+        }
+    }
+    return SD_OK;
 }
 
 sd_status label_fit_refine(const volume *labels, int label, const icp_target *ref, xform start,
@@ -152,60 +231,34 @@ sd_status label_fit_refine(const volume *labels, int label, const icp_target *re
     double rho = b.n ? sqrt(r2 / (double)b.n) : 1.0;
     if (!(rho > 0))
         rho = 1.0;
+    size_t *near = malloc((b.n ? b.n : 1) * sizeof *near);
+    if (!near) {
+        free(b.c);
+        free(b.y);
+        free(b.w);
+        return sd_fail(err, SD_EFAIL, "label refinement: out of memory");
+    }
+    label_stage sg = {&b, ref, near, rho, cut, p->reach, step_max, p->max_steps};
     label_eval e;
     int converged = 0;
-    for (double tau = p->tau_start * h; !st; tau *= 0.5) {
+    for (double tau = p->tau_start * h;; tau *= 0.5) {
         int last = tau <= p->tau_end * h * (1 + 1e-9);
         out->tau_mm = tau;
-        vec3 cbar = vec3_add(mat3_apply(R, b.centroid), T);
-        evaluate(&b, ref, R, T, cbar, rho, tau, cut, p->reach, &e);
-        converged = 0;
-        for (int k = 0; k < p->max_steps; k++) {
-            if (e.used < MIN_VOXELS) {
-                st = sd_fail(err, SD_EDATA, "label refinement: %zu boundary voxels of label %d near the reference "
-                             "surface (need %d)", e.used, label, MIN_VOXELS);
-                break;
-            }
-            double A[6][6], mg[6], x[6];
-            memcpy(A, e.H, sizeof A);
-            for (int a = 0; a < 6; a++)
-                mg[a] = -e.g[a];
-            if (!icp_solve6(A, mg, x)) {
-                st = sd_fail(err, SD_EDATA, "label refinement: singular Newton system (%zu voxels)", e.used);
-                break;
-            }
-            double move = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) + sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5]);
-            double scale = move > step_max ? step_max / move : 1.0;
-            /* backtracking: a step that raises the loss is halved */
-            int taken = 0;
-            for (int half = 0; half < 8 && !taken; half++, scale *= 0.5) {
-                vec3 w = vec3_make(scale * x[0] / rho, scale * x[1] / rho, scale * x[2] / rho);
-                vec3 v = vec3_make(scale * x[3], scale * x[4], scale * x[5]);
-                mat3 dR = rot_exp(w);
-                mat3 Rn = mat3_orthonormalize(mat3_mul(dR, R));
-                vec3 Tn = vec3_add(vec3_add(mat3_apply(dR, vec3_sub(T, cbar)), cbar), v);
-                vec3 cn = vec3_add(mat3_apply(Rn, b.centroid), Tn);
-                label_eval en;
-                evaluate(&b, ref, Rn, Tn, cn, rho, tau, cut, p->reach, &en);
-                if (en.loss <= e.loss * (1 + 1e-12) || scale * move < 1e-9) {
-                    R = Rn;
-                    T = Tn;
-                    cbar = cn;
-                    e = en;
-                    taken = 1;
-                }
-            }
-            out->steps++;
-            if (!taken || scale * 2 * move < 1e-9) {
-                converged = 1;
-                break;
-            }
-        }
-        if (last || st)
+        if ((st = stage_run(&sg, tau, &R, &T, &e, &out->steps, &converged, label, err)) || last)
             break;
     }
+    /* the walks found local nearest vertices: the last scale again from
+     * exact ones, until a stage needs no step */
+    for (int k = 0; k < 3 && !st; k++) {
+        int before = out->steps;
+        st = stage_run(&sg, out->tau_mm, &R, &T, &e, &out->steps, &converged, label, err);
+        if (out->steps - before <= 1)
+            break;
+    }
+    free(near);
     free(b.c);
     free(b.y);
+    free(b.w);
     if (st)
         return st;
     out->pose = xform_make(R, T);

@@ -23,6 +23,7 @@
 #        |  saddle-frame: PCA frames (MC1-3), paraboloid frame (TZ)   eq. 3.22-3.32
 #   out/<id>/frames.json
 #        |  saddle-pose: detail -> reference pose of MC1, then TZ      eq. 3.40-3.44
+#        |    (ICP, then refined against the detail image's labels)
 #   out/<id>/poses/{mc1,tz}.json
 #
 #        |  saddle-assemble: bodies, inertia, surfaces in body frames  SPEC §5, eq. 3.66
@@ -198,13 +199,14 @@ $(OUT)/%/surfaces/detail/slice.png: $(OUT)/%/volumes/detail.nii.gz $(detail_surf
 $(OUT)/%/frames.json: $(foreach b,$(reference_bones),$(OUT)/%/surfaces/reference/$(b).ply) $(OUT)/%/params/frame.args $(BIN)/saddle-frame
 	$(call stage,frame,$(BIN)/saddle-frame $(call args,frame) --patch $(OUT)/$*/surfaces/reference/tz-articular.ply --report $(OUT)/$*/frames.report.json $(foreach b,$(reference_bones),$(OUT)/$*/surfaces/reference/$(b).ply) $@)
 
-# Pose estimation, detail -> reference, on the bone surfaces (SPEC §4). TZ takes
-# MC1's pose as a prior, which settles the near-symmetric TZ.
-$(OUT)/%/poses/mc1.json: $(OUT)/%/surfaces/detail/mc1.ply $(OUT)/%/surfaces/reference/mc1.ply $(OUT)/%/params/pose.args $(BIN)/saddle-pose
-	$(call stage,pose-mc1,$(BIN)/saddle-pose $(call args,pose) --report $(OUT)/$*/poses/mc1.report.json $(OUT)/$*/surfaces/detail/mc1.ply $(OUT)/$*/surfaces/reference/mc1.ply $@)
+# Pose estimation, detail -> reference, on the bone surfaces (SPEC §4), refined
+# against the detail image's labels (fit/pose_labels.h). TZ takes MC1's pose
+# as a prior, which settles the near-symmetric TZ.
+$(OUT)/%/poses/mc1.json: $(OUT)/%/surfaces/detail/mc1.ply $(OUT)/%/surfaces/reference/mc1.ply $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/params/pose.args $(BIN)/saddle-pose
+	$(call stage,pose-mc1,$(BIN)/saddle-pose $(call args,pose) --labels $(OUT)/$*/volumes/detail.nii.gz --label $(label_mc1) --report $(OUT)/$*/poses/mc1.report.json $(OUT)/$*/surfaces/detail/mc1.ply $(OUT)/$*/surfaces/reference/mc1.ply $@)
 
-$(OUT)/%/poses/tz.json: $(OUT)/%/surfaces/detail/tz.ply $(OUT)/%/surfaces/reference/tz.ply $(OUT)/%/poses/mc1.json $(OUT)/%/params/pose.args $(BIN)/saddle-pose
-	$(call stage,pose-tz,$(BIN)/saddle-pose $(call args,pose) --prior $(OUT)/$*/poses/mc1.json --report $(OUT)/$*/poses/tz.report.json $(OUT)/$*/surfaces/detail/tz.ply $(OUT)/$*/surfaces/reference/tz.ply $@)
+$(OUT)/%/poses/tz.json: $(OUT)/%/surfaces/detail/tz.ply $(OUT)/%/surfaces/reference/tz.ply $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/poses/mc1.json $(OUT)/%/params/pose.args $(BIN)/saddle-pose
+	$(call stage,pose-tz,$(BIN)/saddle-pose $(call args,pose) --prior $(OUT)/$*/poses/mc1.json --labels $(OUT)/$*/volumes/detail.nii.gz --label $(label_tz) --report $(OUT)/$*/poses/tz.report.json $(OUT)/$*/surfaces/detail/tz.ply $(OUT)/$*/surfaces/reference/tz.ply $@)
 
 # Model assembly (SPEC §5): bodies, frames, inertia, the cartilage patches mapped
 # by their poses into the reference image and expressed in the TZ and MC1

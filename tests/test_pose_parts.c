@@ -1,8 +1,11 @@
 /* The parts of saddle-pose (SPEC §4): the closed-form Kabsch of point
  * triples against the general least-squares rotation, the rigid invariance
- * of the triple descriptor (and that a mirror image does not match), and
+ * of the triple descriptor (and that a mirror image does not match),
  * point-to-plane ICP recovering a known motion of a bumpy closed surface,
- * also when part of the moved surface is missing. */
+ * also when part of the moved surface is missing, and the refinement
+ * against a label volume (pose_labels.h) recovering a known motion from the
+ * bumpy bone voxelised on an oblique 0.99 x 0.52 x 0.52 mm grid, whole, cut
+ * by the field of view, and with 5 % of its boundary voxels flipped. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -13,6 +16,7 @@
 #include "icp.h"
 #include "mesh.h"
 #include "pose_cluster.h"
+#include "pose_labels.h"
 #include "pose_rng.h"
 #include "rotation_average.h"
 #include "triple_index.h"
@@ -133,6 +137,23 @@ static void test_descriptor(pose_rng *g)
     CHECK(mirror_differs > 0.95 * tested);
 }
 
+/* The bumpy bone's radius factor: the surface is r(th, ph) times the unit
+ * sphere, scaled by (9, 7, 12). */
+static double bumpy_r(double th, double ph)
+{
+    return 1 + 0.15 * sin(3 * ph) * sin(2 * th) + 0.1 * cos(5 * th + ph);
+}
+
+/* Inside the bumpy bone: the scaled point's radius below r at its angles. */
+static int bumpy_inside(vec3 x)
+{
+    vec3 s = vec3_make(x.x / 9, x.y / 7, x.z / 12);
+    double rho = vec3_norm(s);
+    if (rho == 0)
+        return 1;
+    return rho < bumpy_r(acos(s.z / rho), atan2(s.y, s.x));
+}
+
 /* A closed, bumpy, asymmetric surface: a lat-long grid of an ellipsoid with
  * bumps, poles as single vertices. */
 static void bumpy(mesh *m, int nu, int nv)
@@ -144,7 +165,7 @@ static void bumpy(mesh *m, int nu, int nv)
     for (int j = 1; j < nv; j++)
         for (int i = 0; i < nu; i++) {
             double th = PI * j / nv, ph = 2 * PI * i / nu;
-            double r = 1 + 0.15 * sin(3 * ph) * sin(2 * th) + 0.1 * cos(5 * th + ph);
+            double r = bumpy_r(th, ph);
             m->v[3 * k] = 9 * r * sin(th) * cos(ph);
             m->v[3 * k + 1] = 7 * r * sin(th) * sin(ph);
             m->v[3 * k + 2] = 12 * r * cos(th);
@@ -233,6 +254,132 @@ static void test_icp(pose_rng *g)
     mesh_free(&det);
 }
 
+
+/* pose_labels.h against a known motion: the detail image holds the bumpy
+ * bone moved by the inverse of (R, t), labelled at its voxel centres on an
+ * oblique 0.99 x 0.52 x 0.52 mm grid; the reference is its fine
+ * tessellation. From a start 0.3 deg and 0.1 mm off, the refinement must
+ * land near (R, t): the labels fix the surface to a small part of a voxel
+ * (what is left is the tessellation's chord error and the centre rule's
+ * curvature term). Variants: the grid cut at 60 % of the bone's height
+ * (a field of view that ends inside the bone), and 5 % of the boundary
+ * voxels flipped (segmentation noise: the cut leaves them out). */
+static void test_label_fit(pose_rng *g)
+{
+    mesh ref = {0};
+    bumpy(&ref, 400, 300);
+    sd_error e;
+    icp_target tg;
+    CHECK(icp_target_build(&tg, &ref, &e) == SD_OK);
+    mat3 R = mat3_mul(mat3_rot_z(0.3), mat3_rot_x(-0.2));
+    vec3 t = vec3_make(4.0, -3.0, 2.0);
+    mat3 Q = mat3_mul(mat3_rot_y(0.25), mat3_rot_z(-0.15));    /* the grid's axes */
+    const double vox[3] = {0.99, 0.52, 0.52};
+    for (int variant = 0; variant < 3; variant++) {
+        /* the bone's extent in grid coordinates (detail x_d = R^T (x - t)) */
+        double lo[3] = {1e30, 1e30, 1e30}, hi[3] = {-1e30, -1e30, -1e30};
+        for (size_t i = 0; i < ref.nv; i++) {
+            vec3 xd = mat3_apply(mat3_transpose(R), vec3_sub(vec3_make(ref.v[3 * i], ref.v[3 * i + 1], ref.v[3 * i + 2]), t));
+            vec3 q = mat3_apply(mat3_transpose(Q), xd);
+            double a[3] = {q.x, q.y, q.z};
+            for (int k = 0; k < 3; k++) {
+                lo[k] = fmin(lo[k], a[k] - 3);
+                hi[k] = fmax(hi[k], a[k] + 3);
+            }
+        }
+        if (variant == 1)
+            hi[2] = lo[2] + 0.6 * (hi[2] - lo[2]);
+        size_t dim[3];
+        double aff[16] = {0};
+        for (int k = 0; k < 3; k++)
+            dim[k] = (size_t)ceil((hi[k] - lo[k]) / vox[k]);
+        vec3 o = mat3_apply(Q, vec3_make(lo[0], lo[1], lo[2]));
+        for (int r = 0; r < 3; r++) {
+            for (int k = 0; k < 3; k++)
+                aff[4 * r + k] = Q.m[r][k] * vox[k];
+            aff[4 * r + 3] = (&o.x)[r];
+        }
+        aff[15] = 1;
+        volume lab;
+        CHECK(volume_create(&lab, dim, VOLUME_LABEL, aff, &e) == SD_OK);
+        uint16_t *d = lab.data;
+        for (size_t k = 0; k < dim[2]; k++)
+            for (size_t j = 0; j < dim[1]; j++)
+                for (size_t i = 0; i < dim[0]; i++) {
+                    double x[3];
+                    volume_to_mm(&lab, (double)i, (double)j, (double)k, x);
+                    vec3 xr = vec3_add(mat3_apply(R, vec3_make(x[0], x[1], x[2])), t);
+                    d[volume_index(&lab, i, j, k)] = (uint16_t)(bumpy_inside(xr) ? 2 : 0);
+                }
+        size_t flipped = 0;
+        if (variant == 2) {
+            /* flip 5 % of the voxels that have a neighbour of the other kind */
+            uint16_t *copy = malloc(volume_count(&lab) * sizeof *copy);
+            memcpy(copy, d, volume_count(&lab) * sizeof *copy);
+            for (size_t k = 1; k + 1 < dim[2]; k++)
+                for (size_t j = 1; j + 1 < dim[1]; j++)
+                    for (size_t i = 1; i + 1 < dim[0]; i++) {
+                        size_t c = volume_index(&lab, i, j, k);
+                        int b = copy[c] != copy[c - 1] || copy[c] != copy[c + 1] ||
+                                copy[c] != copy[volume_index(&lab, i, j - 1, k)] ||
+                                copy[c] != copy[volume_index(&lab, i, j + 1, k)] ||
+                                copy[c] != copy[volume_index(&lab, i, j, k - 1)] ||
+                                copy[c] != copy[volume_index(&lab, i, j, k + 1)];
+                        if (b && pose_rng_uniform(g) < 0.05) {
+                            d[c] = (uint16_t)(copy[c] ? 0 : 2);
+                            flipped++;
+                        }
+                    }
+            free(copy);
+        }
+        xform truth = xform_make(R, t);
+        xform start = xform_make(mat3_mul(mat3_axis_angle(vec3_make(0.3, 1, -0.5), 0.3 * PI / 180), R),
+                                 vec3_add(t, vec3_make(0.06, -0.05, 0.06)));
+        label_fit_params lp;
+        label_fit_defaults(&lp);
+        label_fit_result lr;
+        CHECK(label_fit_refine(&lab, 2, &tg, start, &lp, &lr, &e) == SD_OK);
+        /* errors at the bone's centre (the detail image's origin of the bone: -R^T t) */
+        vec3 c = mat3_apply(mat3_transpose(R), vec3_scale(t, -1));
+        double a0 = rot_angdist(xform_rot(start), R) * 180 / PI, a1 = rot_angdist(xform_rot(lr.pose), R) * 180 / PI;
+        double d0 = vec3_dist(xform_point(start, c), xform_point(truth, c));
+        double d1 = vec3_dist(xform_point(lr.pose, c), xform_point(truth, c));
+        static const char *names[] = {"whole", "cut at 60 %", "5 % of the boundary flipped"};
+        printf("label fit (%s, %zu x %zu x %zu voxels%s): %zu boundary voxels, %zu used, %zu wrong side, %zu outliers, "
+               "%d steps; start %.3f deg %.4f mm -> %.4f deg %.5f mm from the truth\n",
+               names[variant], dim[0], dim[1], dim[2], variant == 2 ? ", flipped" : "", lr.boundary_voxels, lr.used,
+               lr.wrong_side, lr.outliers, lr.steps, a0, d0, a1, d1);
+        if (variant == 2)
+            printf("  %zu voxels flipped\n", flipped);
+        CHECK(lr.converged);
+        CHECK(lr.used > 1000);
+        /* measured: 0.072 / 0.125 / 0.101 deg and 0.0062 / 0.0097 / 0.0031 mm (the soft count's
+         * optimum is not exactly at the truth: the voxel lattice's offsets near the surface are
+         * not uniform patch by patch; starting at the truth ends at the same place) */
+        static const double tol_deg[3] = {0.1, 0.17, 0.15}, tol_mm[3] = {0.01, 0.014, 0.01};
+        CHECK(a1 < tol_deg[variant]);
+        CHECK(d1 < tol_mm[variant]);
+        CHECK(variant != 2 || lr.outliers > flipped / 2);
+        CHECK(variant == 2 || lr.outliers == 0);
+        volume_free(&lab);
+    }
+    /* too few boundary voxels: an error, not a pose */
+    {
+        size_t dim[3] = {8, 8, 8};
+        volume lab;
+        CHECK(volume_create(&lab, dim, VOLUME_LABEL, NULL, &e) == SD_OK);
+        ((uint16_t *)lab.data)[volume_index(&lab, 4, 4, 4)] = 2;
+        label_fit_params lp;
+        label_fit_defaults(&lp);
+        label_fit_result lr;
+        CHECK(label_fit_refine(&lab, 2, &tg, xform_identity(), &lp, &lr, &e) == SD_EDATA);
+        printf("tiny label: %s\n", e.msg);
+        volume_free(&lab);
+    }
+    icp_target_free(&tg);
+    mesh_free(&ref);
+}
+
 int main(void)
 {
     pose_rng g;
@@ -240,5 +387,6 @@ int main(void)
     test_kabsch(&g);
     test_descriptor(&g);
     test_icp(&g);
+    test_label_fit(&g);
     return check_done("test_pose_parts");
 }
