@@ -3,7 +3,8 @@
 Ours: saddle-pose with the defaults (10^5 pose samples per run, 100 runs) on
 the bone surfaces of the phantom (seed 1) and of the real bones
 (../shared/data/opensim-hand voxelised by scripts/real-subject), MC1 first
-and TZ with MC1's pose as --prior, as the pipeline runs them; wall time per
+and TZ with MC1's pose as --prior, refined against the detail labels, as
+the pipeline runs them; wall time per
 bone (median over repetitions), error of the averaged pose against the
 truth (rotation angle, eq. 3.40, and the distance between the images of the
 detail centroid), per-run SD.
@@ -77,7 +78,8 @@ def l1_median(Rs):
 
 def ours(out, i, b, dest, prior=None):
     det, ref = (os.path.join(out, i, "surfaces", img, b + ".ply") for img in ("detail", "reference"))
-    cmd = [B.exe("pose")] + (["--prior", prior] if prior else []) + [det, ref, dest]
+    labels = ["--labels", os.path.join(out, i, "volumes", "detail.nii.gz"), "--label", {"tz": "1", "mc1": "2"}[b]]
+    cmd = [B.exe("pose")] + (["--prior", prior] if prior else []) + labels + [det, ref, dest]
     sec = B.median_command(cmd, REPS)
     with open(dest) as fp:
         return json.load(fp), sec
