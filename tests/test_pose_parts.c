@@ -206,13 +206,21 @@ static void bumpy(mesh *m, int nu, int nv)
     mesh_compute_normals(m, &e);
 }
 
+/* The bumpy bone at a tessellation and its ICP target. */
+static void bumpy_target(mesh *ref, icp_target *tg, int nu, int nv)
+{
+    sd_error e;
+    *ref = (mesh){0};
+    bumpy(ref, nu, nv);
+    CHECK(icp_target_build(tg, ref, &e) == SD_OK);
+}
+
 static void test_icp(pose_rng *g)
 {
-    mesh ref = {0};
-    bumpy(&ref, 160, 120);
+    mesh ref;
     sd_error e;
     icp_target tg;
-    CHECK(icp_target_build(&tg, &ref, &e) == SD_OK);
+    bumpy_target(&ref, &tg, 160, 120);
     /* the detail: the same surface tessellated differently, moved by the
      * inverse of (R, t) */
     mesh det = {0};
@@ -259,18 +267,18 @@ static void test_icp(pose_rng *g)
  * bone moved by the inverse of (R, t), labelled at its voxel centres on an
  * oblique 0.99 x 0.52 x 0.52 mm grid; the reference is its fine
  * tessellation. From a start 0.3 deg and 0.1 mm off, the refinement must
- * land near (R, t): the labels fix the surface to a small part of a voxel
- * (what is left is the tessellation's chord error and the centre rule's
- * curvature term). Variants: the grid cut at 60 % of the bone's height
+ * land near (R, t), to what the soft count of wrong-side voxels leaves: its
+ * optimum is not exactly the truth (started there it moves away by the same
+ * amount), as the lattice's offsets near the surface are not uniform patch
+ * by patch. Variants: the grid cut at 60 % of the bone's height
  * (a field of view that ends inside the bone), and 5 % of the boundary
  * voxels flipped (segmentation noise: the cut leaves them out). */
 static void test_label_fit(pose_rng *g)
 {
-    mesh ref = {0};
-    bumpy(&ref, 400, 300);
+    mesh ref;
     sd_error e;
     icp_target tg;
-    CHECK(icp_target_build(&tg, &ref, &e) == SD_OK);
+    bumpy_target(&ref, &tg, 400, 300);
     mat3 R = mat3_mul(mat3_rot_z(0.3), mat3_rot_x(-0.2));
     vec3 t = vec3_make(4.0, -3.0, 2.0);
     mat3 Q = mat3_mul(mat3_rot_y(0.25), mat3_rot_z(-0.15));    /* the grid's axes */
