@@ -21,10 +21,10 @@ void label_fit_defaults(label_fit_params *p)
 
 /* The boundary voxels' centres (detail mm), sides (-1 bone, +1 not) and
  * weights: the number of their 6-neighbours of the other kind, so that each
- * face between a bone voxel and another counts once on either side. (By
+ * face between a bone voxel and another counts once on either side (by
  * voxels, a convex stretch of the surface has more voxels outside than
- * inside, which pushes the surface in: 0.08 deg on test_pose_parts.c's
- * bumpy bone.) */
+ * inside to push it in; on test_pose_parts.c's bumpy bone the faces give
+ * 0.072 deg, the voxels 0.079). */
 typedef struct {
     double *c;
     signed char *y;

@@ -5,7 +5,7 @@
  * 0.52 x 0.52 mm voxels carries errors of a tenth of a voxel that depend on
  * where the grid falls on the bone (smoothing, marching cubes and the
  * accuracy correction all work in voxel steps). On a bone the detail image
- * cuts (MC1: its base and a stub of the shaft, nearly round in section) the
+ * cuts (MC1: its base and a short length of the shaft, nearly round in section) the
  * twist about the long axis has a lever of about 1 mm RMS, so such errors
  * turn the ICP optimum by up to 1.3 deg (phantom, test_pose.py).
  *
