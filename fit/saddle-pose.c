@@ -3,6 +3,7 @@
  * eq. 3.40-3.44). Thin front over pose_estimate(). */
 #include <getopt.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -194,6 +195,14 @@ int main(int argc, char **argv)
         s = volume_read(labels_path, &labels, &err);
         if (!s && labels.type != VOLUME_LABEL)
             s = sd_fail(&err, SD_EDATA, "%s: not a label volume (float data)", labels_path);
+        if (!s) {
+            size_t n = 0, count = volume_count(&labels);
+            const uint16_t *d = labels.data;
+            for (size_t q = 0; q < count; q++)
+                n += d[q] == label;
+            if (!n)
+                s = sd_fail(&err, SD_EDATA, "%s: no voxel has label %ld", labels_path, label);
+        }
         if (!s) {
             p.labels = &labels;
             p.label = (int)label;

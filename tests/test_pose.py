@@ -331,13 +331,23 @@ def cli_cases():
     check(r.returncode == 2 and "--label" in r.stderr, "--labels without --label -> exit 2 (%s)" % r.stderr.strip())
     for args in ([os.path.join(d, "missing.ply"), ref, out], [bad, ref, out],
                  ["--labels", os.path.join(d, "missing.nii.gz"), "--label", "2", det, ref, out],
-                 ["--labels", smooth, "--label", "2", det, ref, out]):
+                 ["--labels", smooth, "--label", "2", det, ref, out],
+                 ["--labels", lab, "--label", "7", det, ref, out]):
         if os.path.exists(out):
             os.remove(out)
         r = run("pose", *args, expect=None)
         check(r.returncode == 3 and not os.path.exists(out) and "saddle-pose: " in r.stderr,
               "invalid input %s -> exit 3, no output (%s)" % (" ".join(os.path.basename(a) for a in args[:-3]) or
                                                                os.path.basename(args[0]), r.stderr.strip()))
+    # the labels of another bone (TZ's for MC1's surfaces): too few of its boundary voxels lie
+    # near MC1, so the refinement is not applied, says why, and the pose is ICP's
+    wrong = os.path.join(d, "wrong-label.json")
+    run("pose", "--runs", 2, "--samples", 20000, "--labels", lab, "--label", 1, det, ref, wrong)
+    o = load(wrong)
+    lf = o["label_refinement"]
+    check(not lf["applied"] and "not applied" in (lf["note"] or "") and
+          np.allclose(np.asarray(o["matrix"]), np.asarray(lf["icp_matrix"]), atol=0),
+          "labels of another bone: not applied, the ICP pose kept (%s)" % lf["note"])
     a, b, rep = os.path.join(d, "a.json"), os.path.join(d, "b.json"), os.path.join(d, "report.json")
     run("pose", "--runs", 2, "--samples", 20000, "--seed", 7, det, ref, a)
     run("pose", "--runs", 2, "--samples", 20000, "--seed", 7, "--report", rep, det, ref, b)
