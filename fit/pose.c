@@ -486,6 +486,8 @@ sd_status pose_estimate(mesh *detail, mesh *reference, const pose_params *p, pos
             tbar = xform_trans(lf.pose);
         }
         r->label_fit = lf;
+        if (!r->label_refined)      /* the labels were given for a reason: say that they went unused */
+            add_why(r, "the refinement against the detail labels was %.300s", r->label_note);
     }
 
     /* the fit at the final pose */

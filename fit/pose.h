@@ -105,7 +105,8 @@ typedef struct {
     int label_refined;      /* applied to the pose */
     label_fit_result label_fit;
     xform icp_pose;         /* the pose before it */
-    char label_note[512];   /* why it was not applied (empty: it was, or no labels) */
+    char label_note[512];   /* why it was not applied (empty: it was, or no labels; then also
+                             * a warning: ambiguous, why) */
     int ambiguous;
     char why[1024];
     /* per run, allocated (runs entries): angdist(R̄, R_i) in degrees and |t_i - t̄| */

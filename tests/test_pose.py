@@ -340,7 +340,7 @@ def cli_cases():
               "invalid input %s -> exit 3, no output (%s)" % (" ".join(os.path.basename(a) for a in args[:-3]) or
                                                                os.path.basename(args[0]), r.stderr.strip()))
     # the labels of another bone (TZ's for MC1's surfaces): too few of its boundary voxels lie
-    # near MC1, so the refinement is not applied, says why, and the pose is ICP's
+    # near MC1, so the refinement is not applied, says why (also as a warning), and the pose is ICP's
     wrong = os.path.join(d, "wrong-label.json")
     run("pose", "--runs", 2, "--samples", 20000, "--labels", lab, "--label", 1, det, ref, wrong)
     o = load(wrong)
@@ -348,6 +348,8 @@ def cli_cases():
     check(not lf["applied"] and "not applied" in (lf["note"] or "") and
           np.allclose(np.asarray(o["matrix"]), np.asarray(lf["icp_matrix"]), atol=0),
           "labels of another bone: not applied, the ICP pose kept (%s)" % lf["note"])
+    check(o["ambiguous"] and "detail labels was not applied" in (o["why"] or ""),
+          "labels of another bone: a warning (ambiguous: %s)" % o["why"])
     a, b, rep = os.path.join(d, "a.json"), os.path.join(d, "b.json"), os.path.join(d, "report.json")
     run("pose", "--runs", 2, "--samples", 20000, "--seed", 7, det, ref, a)
     run("pose", "--runs", 2, "--samples", 20000, "--seed", 7, "--report", rep, det, ref, b)
