@@ -47,7 +47,6 @@ SHARED ?= ../shared
 
 .DELETE_ON_ERROR:
 .SUFFIXES:
-.SECONDARY:
 .SECONDEXPANSION:
 
 ids := $(patsubst $(SUBJECTS)/%/reference.nii.gz,%,$(wildcard $(SUBJECTS)/*/reference.nii.gz))
@@ -96,6 +95,21 @@ results: $(result_files)
 	@echo "  tables/, plots/  thesis Tables 4.1-4.5, RoM, appendix C (CSV, Markdown); Fig. 4.1-4.7, C.1-C.5 (PNG)"
 	@echo "  logs/      what each stage printed and how long it took"
 	@echo "  summary.json; over subjects: $(OUT)/summary.csv"
+
+# Every file a subject's stages make, named so that none is an intermediate
+# file to Make: one that is deleted is made again, and so is everything after
+# it. (A bare .SECONDARY would make every target intermediate, and a missing
+# one would be skipped while what follows it is newer than its inputs; GNU Make
+# 4.3 has no .NOTINTERMEDIATE.) `make -f pipeline/Makefile stage-files` makes
+# them all, which is what `results` does.
+subject_files = $(call subject_results,$(1)) $(OUT)/$(1)/summary.json \
+  $(OUT)/$(1)/volumes/reference.nii.gz $(OUT)/$(1)/volumes/detail.nii.gz \
+  $(foreach b,$(reference_bones),$(foreach s,-smooth.nii.gz -raw.ply -corrected.ply .ply,$(OUT)/$(1)/surfaces/reference/$(b)$(s))) \
+  $(foreach b,$(detail_bones),$(foreach s,-smooth.nii.gz -raw.ply -corrected.ply .ply -cartilage-full.ply -cartilage.ply,$(OUT)/$(1)/surfaces/detail/$(b)$(s))) \
+  $(foreach e,$(experiments),$(OUT)/$(1)/experiments/$(e).json) \
+  $(foreach s,$(studies),$(OUT)/$(1)/experiments/$(s).compare.json)
+.PHONY: stage-files
+stage-files: $(foreach id,$(ids),$(call subject_files,$(id)))
 
 # Summaries (SPEC §8): per subject, and one table over subjects.
 $(OUT)/%/summary.json: $$(call subject_results,$$*) $(BIN)/saddle-summary
@@ -201,12 +215,16 @@ $(OUT)/%/frames.json: $(foreach b,$(reference_bones),$(OUT)/%/surfaces/reference
 
 # Pose estimation, detail -> reference, on the bone surfaces (SPEC §4), refined
 # against the detail image's labels (fit/pose_labels.h). TZ takes MC1's pose
-# as a prior, which settles the near-symmetric TZ.
-$(OUT)/%/poses/mc1.json: $(OUT)/%/surfaces/detail/mc1.ply $(OUT)/%/surfaces/reference/mc1.ply $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/params/pose.args $(BIN)/saddle-pose
-	$(call stage,pose-mc1,$(BIN)/saddle-pose $(call args,pose) --labels $(OUT)/$*/volumes/detail.nii.gz --label $(label_mc1) --report $(OUT)/$*/poses/mc1.report.json $(OUT)/$*/surfaces/detail/mc1.ply $(OUT)/$*/surfaces/reference/mc1.ply $@)
+# as a prior, which settles the near-symmetric TZ. The reference surface is the
+# accuracy-corrected one, before the Laplacian smoothing: that smoothing is for
+# the meshes' quality and shrinks the surface a little (mean -0.025 mm on the
+# phantom MC1), which the poses need not inherit (real MC1 0.075 -> 0.046 deg,
+# TZ 0.200 -> 0.133 deg, started from the truth).
+$(OUT)/%/poses/mc1.json: $(OUT)/%/surfaces/detail/mc1.ply $(OUT)/%/surfaces/reference/mc1-corrected.ply $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/params/pose.args $(BIN)/saddle-pose
+	$(call stage,pose-mc1,$(BIN)/saddle-pose $(call args,pose) --labels $(OUT)/$*/volumes/detail.nii.gz --label $(label_mc1) --report $(OUT)/$*/poses/mc1.report.json $(OUT)/$*/surfaces/detail/mc1.ply $(OUT)/$*/surfaces/reference/mc1-corrected.ply $@)
 
-$(OUT)/%/poses/tz.json: $(OUT)/%/surfaces/detail/tz.ply $(OUT)/%/surfaces/reference/tz.ply $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/poses/mc1.json $(OUT)/%/params/pose.args $(BIN)/saddle-pose
-	$(call stage,pose-tz,$(BIN)/saddle-pose $(call args,pose) --prior $(OUT)/$*/poses/mc1.json --labels $(OUT)/$*/volumes/detail.nii.gz --label $(label_tz) --report $(OUT)/$*/poses/tz.report.json $(OUT)/$*/surfaces/detail/tz.ply $(OUT)/$*/surfaces/reference/tz.ply $@)
+$(OUT)/%/poses/tz.json: $(OUT)/%/surfaces/detail/tz.ply $(OUT)/%/surfaces/reference/tz-corrected.ply $(OUT)/%/volumes/detail.nii.gz $(OUT)/%/poses/mc1.json $(OUT)/%/params/pose.args $(BIN)/saddle-pose
+	$(call stage,pose-tz,$(BIN)/saddle-pose $(call args,pose) --prior $(OUT)/$*/poses/mc1.json --labels $(OUT)/$*/volumes/detail.nii.gz --label $(label_tz) --report $(OUT)/$*/poses/tz.report.json $(OUT)/$*/surfaces/detail/tz.ply $(OUT)/$*/surfaces/reference/tz-corrected.ply $@)
 
 # Model assembly (SPEC §5): bodies, frames, inertia, the cartilage patches mapped
 # by their poses into the reference image and expressed in the TZ and MC1

@@ -1,8 +1,9 @@
 #!/bin/bash
 # The Make DAG (SPEC §8): every stage goes through the RUN launch prefix, a
 # second run does nothing, touching the detail volume reruns only the detail
-# stages, changing one parameter reruns only the stages that read it, and a
-# single file can be built with what it needs.
+# stages, changing one parameter reruns only the stages that read it, a
+# single file can be built with what it needs, and deleted stage files are
+# made again with everything after them.
 set -u
 src=${SADDLE_SOURCE:?} bin=${SADDLE_BIN:?}
 tmp=$(mktemp -d "${SADDLE_TMP:-/tmp}/pipeline.XXXXXX")
@@ -98,9 +99,11 @@ cp "$tmp/subjects/p3/reference.nii.gz" "$tmp/subjects/bad/reference.nii.gz"
 head -c 2000 "$tmp/subjects/p3/detail.nii.gz" > "$tmp/subjects/bad/detail.nii.gz"
 cp "$tmp/subjects/p3/subject.json" "$tmp/subjects/bad/subject.json"
 rm -rf "$tmp/out/p3/surfaces/detail"
+: > "$tmp/launched"
 pipe -k all > "$tmp/log6" 2>&1
 rc=$?
 ok "make -k with a corrupt subject fails overall" '[ $rc -ne 0 ]'
+ok "deleted stage files are made again, and so is what follows them (p3's poses, model, experiments)" 'grep -q "saddle-pose .*/out/p3/" $tmp/launched && grep -q "saddle-assemble .*--subject p3 " $tmp/launched && [ $(grep -c "saddle-simulate .*/out/p3/" $tmp/launched) -eq 20 ]'
 ok "the corrupt volume is named in one clear message" 'grep -q "^saddle-ingest: $tmp/subjects/bad/detail.nii.gz: " $tmp/log6'
 ok "the other subject is completed" '[ -s $tmp/out/p3/surfaces/detail/mc1-cartilage.quality.json ] && [ -s $tmp/out/p3/poses/tz.json ]'
 ok "the corrupt subject still gets its reference surfaces" '[ -s $tmp/out/bad/surfaces/reference/tz.ply ]'

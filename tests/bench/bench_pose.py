@@ -76,8 +76,15 @@ def l1_median(Rs):
     return m.as_matrix()
 
 
+def pose_surfaces(out, i, b):
+    """What the pipeline's pose stage reads: the detail's final surface, the
+    reference's accuracy-corrected one (pipeline/Makefile)."""
+    return (os.path.join(out, i, "surfaces", "detail", b + ".ply"),
+            os.path.join(out, i, "surfaces", "reference", b + "-corrected.ply"))
+
+
 def ours(out, i, b, dest, prior=None):
-    det, ref = (os.path.join(out, i, "surfaces", img, b + ".ply") for img in ("detail", "reference"))
+    det, ref = pose_surfaces(out, i, b)
     labels = ["--labels", os.path.join(out, i, "volumes", "detail.nii.gz"), "--label", {"tz": "1", "mc1": "2"}[b]]
     cmd = [B.exe("pose")] + (["--prior", prior] if prior else []) + labels + [det, ref, dest]
     sec = B.median_command(cmd, REPS)
@@ -97,7 +104,7 @@ def peer(out, i, b):
         pc.normals = o3d.utility.Vector3dVector(st.vertex_normals(v, f))
         return pc
 
-    src, dst = (cloud(os.path.join(out, i, "surfaces", img, b + ".ply")) for img in ("detail", "reference"))
+    src, dst = (cloud(p) for p in pose_surfaces(out, i, b))
     vox = 1.2
     t0 = time.perf_counter()
     sd, dd = src.voxel_down_sample(vox), dst.voxel_down_sample(vox)
