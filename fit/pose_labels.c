@@ -12,8 +12,8 @@
 void label_fit_defaults(label_fit_params *p)
 {
     p->tau_start = 0.6;
-    p->tau_end = 0.075;
-    p->cut = 0.3;
+    p->tau_end = 0.01875;
+    p->cut = 0.2;
     p->reach = 2.0;
     p->border = 2;
     p->max_steps = 40;
@@ -24,7 +24,7 @@ void label_fit_defaults(label_fit_params *p)
  * face between a bone voxel and another counts once on either side (by
  * voxels, a convex stretch of the surface has more voxels outside than
  * inside to push it in; on test_pose_parts.c's bumpy bone the faces give
- * 0.072 deg, the voxels 0.079). */
+ * 0.072 deg, the voxels 0.079, with tau down to 0.075 voxel). */
 typedef struct {
     double *c;
     signed char *y;

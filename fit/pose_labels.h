@@ -22,10 +22,14 @@
  *     sum_v  tau * log(1 + exp(-y_v s_v / tau)),
  * a smooth count of the voxels on the wrong side, by Newton steps (rotation
  * about the centroid of the voxels used), with tau lowered in stages from
- * 0.6 to 0.075 of the smallest voxel edge. A voxel on the wrong side by more
- * than `cut` (0.3 voxel) is a segmentation outlier (noise, a stray voxel)
- * and left out of that step: with it a few hundred flipped boundary voxels
- * pull the pose by 0.5 deg, without it by less than 0.1 deg.
+ * 0.6 to 0.01875 of the smallest voxel edge (about 0.01 mm on the detail
+ * grid, the scale of the reference surface's own error: on the phantom MC1
+ * 0.075 left 0.1 deg more scatter). A voxel on the wrong side by more than
+ * `cut` (0.2 voxel, over three SD of the reference surface's error) is a
+ * segmentation outlier (noise, a stray voxel) and left out of that step:
+ * with it a few hundred flipped boundary voxels pull the pose by 0.5 deg,
+ * without it by less than 0.1 deg (0.3 voxel let some pull: phantom seed 5
+ * with noise 0.28 deg, against 0.16).
  *
  * Voxels within `border` voxels of the image's edge (where the field of view
  * cuts the bone, their neighbours are unknown) and centres farther than
@@ -41,8 +45,8 @@
 
 typedef struct {
     double tau_start;       /* logistic scale of the first stage, in smallest voxel edges [0.6] */
-    double tau_end;         /* ... of the last stage (each stage halves it) [0.075] */
-    double cut;             /* wrong side by more than this (voxel edges): an outlier [0.3] */
+    double tau_end;         /* ... of the last stage (each stage halves it) [0.01875] */
+    double cut;             /* wrong side by more than this (voxel edges): an outlier [0.2] */
     double reach;           /* mm: centres farther from the reference surface are not used [2] */
     int border;             /* voxels this near the image's edge are not used [2] */
     int max_steps;          /* Newton steps per stage [40] */

@@ -6,13 +6,12 @@ Error of a pose against the truth: the rotation angle between them (eq.
 (the translation of a 4x4 depends on where the scanner's origin lies, so
 |t - t_true| is not a fair measure for a bone 300 mm from it).
 
-- Phantom (saddle-phantom seeds 1..6, with and without 5 % boundary noise),
+- Phantom (saddle-phantom seeds 1..9, with and without 5 % boundary noise),
   surfaces by the pipeline's own rules (pipeline/Makefile), the pose refined
-  against the detail labels (--labels, as the pipeline runs it): TZ within
-  0.2 deg and 0.05 mm of truth.json's pose on every case, MC1 within 0.3
-  deg, 0.05 mm on every case and within 0.2 deg on at least 10 of the 12
-  (acceptance 2's 0.2 deg printed per case, met or not; see ACCEPT below),
-  the median MC1 error <= 0.15 deg and at most half of ICP's alone; per-run SD <= 0.2 deg and 0.05 mm; TZ with MC1's pose as --prior (the phantom TZ is exactly
+  against the detail labels (--labels, as the pipeline runs it): both bones
+  within 0.2 deg and 0.05 mm of truth.json's pose on every case (acceptance
+  2; see ACCEPT below), the median MC1 error <= 0.13 deg and at most half of
+  ICP's alone; per-run SD <= 0.2 deg and 0.05 mm; TZ with MC1's pose as --prior (the phantom TZ is exactly
   symmetric under a half turn about its y axis: without the prior this is
   reported as ambiguous, checked once). The search must find the surfaces'
   best fit: its ICP pose (label_refinement.icp_matrix) within 0.05 deg /
@@ -155,21 +154,19 @@ def bone_checks(name, o, truth, tol_deg, tol_mm, opt=None, acceptance=None):
     return deg, mm
 
 
-# Acceptance 2 and what the method holds to on the phantom. TZ meets the
-# acceptance on every case (0.04-0.13 deg). MC1, cut by the detail image's
-# field of view, on 10 of the 12: 0.06-0.19 deg, but seed 2 with noise
-# 0.204 and seed 5 with noise 0.279 deg (the estimator's scatter, about 0.1
-# deg on this bone, and the reference surface's own error); ICP alone
-# 0.02-1.34 deg.
+# Acceptance 2 on the phantom, both bones, every case. Measured on seeds
+# 1-9: TZ 0.03-0.13 deg, MC1 (cut by the detail image's field of view)
+# 0.04-0.18 deg, ICP alone up to 1.34 deg. The refinement's last scale and
+# outlier cut (fit/pose_labels.h) were chosen on seeds 1-6; seeds 7-9 check
+# them on cases they were not chosen on.
 ACCEPT = (0.2, 0.05)
-TOL = {"tz": ACCEPT, "mc1": (0.3, 0.05)}
-MC1_MET_AT_LEAST = 10
+SEEDS = (1, 2, 3, 4, 5, 6, 7, 8, 9)
 
 
 def phantom_cases():
     subjects, out = os.path.join(TMP, "subjects"), os.path.join(TMP, "out")
     ids = []
-    for seed in (1, 2, 3, 4, 5, 6):
+    for seed in SEEDS:
         for noise in (0.0, 0.05):
             i = "ph%d%s" % (seed, "n" if noise else "")
             ids.append(i)
@@ -189,18 +186,15 @@ def phantom_cases():
                       "--prior", os.path.join(res, i + "-mc1.json"), *labels(out, i, "tz"))
         for b, o in (("mc1", mc1), ("tz", tz)):
             opt = optimum(out, i, b, truth["pose_" + b], os.path.join(res, i + "-" + b + "-opt.json"))
-            figures.append((i, b) + bone_checks("phantom %s %s" % (i, b.upper()), o, truth["pose_" + b], *TOL[b], opt,
+            figures.append((i, b) + bone_checks("phantom %s %s" % (i, b.upper()), o, truth["pose_" + b], *ACCEPT, opt,
                                                 acceptance=ACCEPT) + pose_error(icp_only(o), truth["pose_" + b]))
     met = sum(f[2] <= ACCEPT[0] and f[3] <= ACCEPT[1] for f in figures)
     print("acceptance 2 (%g deg, %g mm) on the phantom: met in %d of %d bone cases" % (ACCEPT + (met, len(figures))))
     mc1 = [f for f in figures if f[1] == "mc1"]
-    mc1_met = sum(f[2] <= ACCEPT[0] and f[3] <= ACCEPT[1] for f in mc1)
-    check(mc1_met >= MC1_MET_AT_LEAST, "phantom MC1: within %g deg, %g mm on %d of %d cases (at least %d)"
-          % (ACCEPT + (mc1_met, len(mc1), MC1_MET_AT_LEAST)))
     med, icp_mean, mean = (float(np.median([f[2] for f in mc1])), float(np.mean([f[4] for f in mc1])),
                            float(np.mean([f[2] for f in mc1])))
-    check(med <= 0.15 and icp_mean >= 2 * mean,
-          "phantom MC1 over %d cases: median %.3f deg <= 0.15 with the labels; mean %.3f deg, ICP alone %.3f deg "
+    check(med <= 0.13 and icp_mean >= 2 * mean,
+          "phantom MC1 over %d cases: median %.3f deg <= 0.13 with the labels; mean %.3f deg, ICP alone %.3f deg "
           "(at least twice)" % (len(mc1), med, mean, icp_mean))
     # the exactly symmetric phantom TZ without a prior: flagged, not silently wrong
     o = estimate(out, "ph1", "tz", os.path.join(res, "ph1-tz-noprior.json"), "--runs", "3")

@@ -361,10 +361,11 @@ static void test_label_fit(pose_rng *g)
             printf("  %zu voxels flipped\n", flipped);
         CHECK(lr.converged);
         CHECK(lr.used > 1000);
-        /* measured: 0.072 / 0.125 / 0.101 deg and 0.0062 / 0.0097 / 0.0031 mm (the soft count's
-         * optimum is not exactly at the truth: the voxel lattice's offsets near the surface are
-         * not uniform patch by patch; starting at the truth ends at the same place) */
-        static const double tol_deg[3] = {0.1, 0.17, 0.15}, tol_mm[3] = {0.01, 0.014, 0.01};
+        /* measured: 0.036 / 0.066 / 0.093 deg and 0.0040 / 0.0046 / 0.0029 mm (with tau down to
+         * 0.075 voxel and the cut at 0.3: 0.072 / 0.125 / 0.101 deg; the soft count's optimum is
+         * not exactly at the truth: the voxel lattice's offsets near the surface are not uniform
+         * patch by patch; starting at the truth ends at the same place) */
+        static const double tol_deg[3] = {0.055, 0.1, 0.13}, tol_mm[3] = {0.006, 0.007, 0.0045};
         CHECK(a1 < tol_deg[variant]);
         CHECK(d1 < tol_mm[variant]);
         CHECK(variant != 2 || lr.outliers > flipped / 2);
