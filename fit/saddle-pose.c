@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "cli.h"
 #include "jsonio.h"
@@ -49,7 +50,8 @@ static void usage(void)
            "                     inside the reference surface and their neighbours outside\n"
            "                     (fit/pose_labels.h; needs --label) [off]\n"
            "  --label N          the bone's label in FILE [none]\n"
-           "  --threads N        runs in parallel (the output does not depend on it) [1]\n"
+           "  --threads N        runs in parallel (the output does not depend on it) [the\n"
+           "                     processors online, at most 64]\n"
            "  --report FILE      JSON side file: inputs, parameters, summary, time [none]\n"
            "  --help             this text\n"
            "\n"
@@ -89,6 +91,8 @@ int main(int argc, char **argv)
                                          {0, 0, 0, 0}};
     pose_params p;
     pose_defaults(&p);
+    long online = sysconf(_SC_NPROCESSORS_ONLN);  /* the runs are independent: use the machine */
+    p.threads = online < 1 ? 1 : online > 64 ? 64 : (int)online;
     const char *report_path = NULL, *prior_path = NULL, *start_path = NULL, *labels_path = NULL;
     long label = -1;
     long v;
