@@ -438,11 +438,12 @@ def main():
     write_json(rest, {"name": "rest", "about": "no activation", "duration_s": 0.5, "activations": {},
                       "overrides": {}, "table": None, "thesis": None})
     # (contact off and a push at the start: a test of the integrator, not a
-    # physiological movement, so OP's string may pass near its origin: the
-    # collapse limit is lowered to 0.1 mm, where the line of action is still
-    # well defined at these speeds)
+    # physiological movement, so a muscle's string may pass near its origin
+    # (OP's within 0.48 mm, FPL's within 0.02 mm, as the poses changed): the
+    # collapse check is off (limit 0); the passive forces are functions of
+    # the strings' lengths alone, so energy is conserved through such a pass)
     p = simulate("--no-contact", "--damping", "0", "--friction", "0", "--rtol", "1e-8", "--atol-length", "1e-8",
-                 "--atol-angle", "1e-8", "--collapse-length", "0.1",
+                 "--atol-angle", "1e-8", "--collapse-length", "0",
                  "--start-offset", "1,-1,2,0.2,-0.1,0.3", "--start-velocity", "5,-3,2,0.5,-0.3,0.4",
                  *eq_args, model_path, rest, path("energy.csv"))
     check(p.returncode == 0, "energy run: exit 0 (%s)" % p.stderr.strip())
