@@ -29,7 +29,8 @@ static void usage(void)
            "  --box N            box filter size, odd, 1 to %d [7; the thesis: 7 reference, 3 detail]\n"
            "  --gaussian SIGMA   Gaussian filter instead, sigma in voxels [off]\n"
            "  --truncate T       Gaussian kernel radius in sigmas, as scipy [4]\n"
-           "  --report FILE      JSON side file: parameters, summary, \"seconds\" of the filter [none]\n"
+           "  --report FILE      JSON side file: parameters, summary, \"seconds\" (wall) and\n"
+           "                     \"cpu_seconds\" of the filter [none]\n"
            "  --help             this text\n"
            "\n"
            "Exit status: 0 success, 2 usage error, 3 invalid input data (e.g. no voxels with the\n"
@@ -107,14 +108,19 @@ int main(int argc, char **argv)
     if (volume_read(in_path, &in, &err) != SD_OK)
         return cli_fail(verb, &err);
     smooth_info info;
-    struct timespec t0, t1;
+    /* wall time, and the process's CPU time (the filter is single-threaded):
+     * the latter does not count time taken by other processes on the cores */
+    struct timespec t0, t1, c0, c1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
     sd_status s = smooth_label(&in, (int)label, &p, in_path, &out, &info, &err);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
     clock_gettime(CLOCK_MONOTONIC, &t1);
     volume_free(&in);
     if (s)
         return cli_fail(verb, &err);
     double seconds = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+    double cpu_seconds = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
 
     json_t *rep = report_new(verb);
     json_object_set_new(report_inputs(rep), "volume", json_string(in_path));
@@ -138,6 +144,7 @@ int main(int argc, char **argv)
     json_object_set_new(sum, "dim", size3(out.dim));
     json_object_set_new(sum, "padded", json_boolean(info.padded));
     json_object_set_new(sum, "seconds", json_real(seconds));
+    json_object_set_new(sum, "cpu_seconds", json_real(cpu_seconds));
     json_t *warnings = json_array();
     if (info.padded) {
         char msg[256];

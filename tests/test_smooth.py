@@ -9,7 +9,7 @@ and 8).
    and 2.5) to 1e-6.
 3. A label touching the volume border: the output is padded by one empty
    voxel, mm positions kept, a warning in the report and on stderr.
-4. Cost independent of n: the filter's own time ("seconds" in the report,
+4. Cost independent of n: the filter's own CPU time ("cpu_seconds" in the report,
    no file I/O) for n = 7 is at most 1.3 x that for n = 3 on a ~256^3
    volume, medians of 5 runs.
 5. Bad input: an empty label (exit 3, one line, no output file), usage
@@ -169,10 +169,10 @@ def cost():
             if not check(r.returncode == 0, "cost: exit %d %s" % (r.returncode, r.stderr)):
                 return
             s = json.load(open(rp))["summary"]
-            times[box].append(s["seconds"])
+            times[box].append(s["cpu_seconds"])
             region = [h - l for l, h in zip(s["region_lo"], s["region_hi"])]
     t3, t7 = statistics.median(times[3]), statistics.median(times[7])
-    print("cost on %d^3 (region %s voxels): n = 3 %.4f s, n = 7 %.4f s (medians of 5), ratio %.3f"
+    print("cost on %d^3 (region %s voxels): n = 3 %.4f s, n = 7 %.4f s (CPU, medians of 5), ratio %.3f"
           % (n, "x".join(map(str, region)), t3, t7, t7 / t3), flush=True)
     check(t7 <= 1.3 * t3, "cost depends on n: n = 7 %.4f s > 1.3 x n = 3 %.4f s" % (t7, t3))
 
