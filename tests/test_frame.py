@@ -12,6 +12,9 @@ axes within 1.5 deg, r within 5 % of rho; MC1 (and MC2, MC3) within 1 deg and 0.
 bones; right-handed frames; the sign rules of SPEC §4 checked from the
 meshes; the paraboloid's coefficients and convergence figures; the
 articular patch (--patch) one connected piece near and facing MC1.
+Seed 1's V_S moved onto the analytic saddle: origin within 0.005 mm, r
+within 0.005 mm; a third-order error c z^3 added there moves the origin
+along z_TZ only, 11.6 mm per 1e-3 mm^-2 of c (+-10 %).
 A voxelised ball as TZ (convex-convex) is reported `saddle: false`, a
 voxelised ellipsoid of revolution as MC3 `ambiguous: true`, a tiny selection
 is flagged. Real bones (../shared/data/opensim-hand, voxelised by
@@ -246,6 +249,53 @@ def phantom_case(seed, noise):
     return d, fr, truth
 
 
+def exact_surface_case(d, truth):
+    """Seed 1's articular vertices V_S put on the analytic saddle y =
+    sqrt(rho^2 - x^2) + z^2/(2 kappa) (true frame), then with c z^3 added: the
+    fit recovers the true origin from the exact surface, and a third-order
+    error moves it along z_TZ only, by about 11.6 mm per 1e-3 mm^-2 of c (the
+    tilt and the shift along the concave direction are the same quadric; only
+    the parabolic, not circular, concave profile tells them apart). That is
+    why the marching-cubes surfaces' few micrometres of cubic error decide the
+    origin's place along z_TZ above."""
+    name = "exact surface"
+    M = np.array(truth["tz_frame"])
+    R, o = M[:3, :3], M[:3, 3]
+    rho, kappa = truth["rho"], truth["kappa"]
+    v, f = st.read_ply(os.path.join(d, "tz.ply"))
+    pv, _ = st.read_ply(os.path.join(d, "patch.ply"))
+    dist, idx = cKDTree(v).query(pv)
+    check(dist.max() < 1e-9, "%s: the patch's vertices are TZ vertices" % name)
+    sel = os.path.join(d, "exact-selection.json")
+    with open(sel, "w") as fp:
+        json.dump({"vertices": [int(i) for i in idx]}, fp)
+    p = (v[idx] - o) @ R
+    shift = {}
+    for c in (0.0, 1e-5, -1e-5):
+        q = p.copy()
+        q[:, 1] = np.sqrt(rho * rho - q[:, 0] ** 2) + q[:, 2] ** 2 / (2 * kappa) + c * q[:, 2] ** 3
+        w = v.copy()
+        w[idx] = q @ R.T + o
+        st.write_ply(os.path.join(d, "tz-exact.ply"), w, f)
+        args = ["--select-vertices", sel] + list(QUARTIC) + [os.path.join(d, "tz-exact.ply")]
+        args += [os.path.join(d, b + ".ply") for b in BONES[1:]] + [os.path.join(d, "frame-exact.json")]
+        stage("frame", *args)
+        with open(os.path.join(d, "frame-exact.json")) as fp:
+            tz = json.load(fp)["TZ"]
+        shift[c] = (np.array(tz["origin"]) - o) @ R
+        print("%s: c = %+.0e mm^-2: origin off by %s mm (true frame), r %.4f"
+              % (name, c, np.round(shift[c], 4), tz["r"]), flush=True)
+        if c == 0.0:
+            check(np.linalg.norm(shift[c]) < 0.005 and abs(tz["r"] - rho) < 0.005,
+                  "%s: origin within 0.005 mm and r within 0.005 mm of the truth (%.4f, %.4f)"
+                  % (name, np.linalg.norm(shift[c]), tz["r"]))
+    for c in (1e-5, -1e-5):
+        dz = shift[c][2] - shift[0.0][2]
+        check(abs(dz / c - 11.6e3) < 0.1 * 11.6e3 and max(abs(shift[c][:2] - shift[0.0][:2])) < 0.01,
+              "%s: c = %+.0e moves the origin along z_TZ by %.3f mm (11.6 mm per 1e-3 +-10 %%), "
+              "along x_TZ, y_TZ under 0.01 mm" % (name, c, dz))
+
+
 def synthetic_case(base_dir, truth):
     """The seed-1 reference volume with TZ replaced by a ball (no saddle)
     and MC3 by an ellipsoid of revolution (near-symmetric)."""
@@ -408,6 +458,7 @@ def main():
         if first is None:
             first = r
     d, fr, truth = first
+    exact_surface_case(d, truth)
     small_selection(d, fr)
     conventions(d)
     synthetic_case(d, truth)
