@@ -2,7 +2,7 @@
 pipeline/Makefile makes them (saddle-ingest, then per bone saddle-smooth
 --box 7, saddle-isosurface, saddle-correct, saddle-laplace --iterations 3).
 
-Phantom (seeds 1-5, and seeds 1, 3, 4 with 5 % boundary noise; seeds 4 and 5
+Phantom (seeds 1-9, with and without 5 % boundary noise; seeds 4 and 5
 were 3.2 and 2.4 deg off with the quadric of eq. 3.27 alone in a symmetric
 window, 0.36 and 0.38 deg with the quartic terms): the TZ frame's origin
 within 0.3 mm of truth.json's along x_TZ and y_TZ and 0.45 mm overall (the
@@ -218,9 +218,13 @@ def phantom_case(seed, noise):
              res["MC1"][0], res["MC1"][1], res["MC2"][0], res["MC2"][1], res["MC3"][0], res["MC3"][1]), flush=True)
     # The origin's error along z_TZ (the concave direction) is where the
     # paraboloid's vertex sits along the concave parabola, which only the
-    # third-order shape of the patch decides (see fit/paraboloid.h); on these
-    # surfaces it is -0.1 to -0.36 mm. Along x_TZ and y_TZ (the convex
-    # circle's centre and radius) it is well determined.
+    # third-order shape of the patch decides (see fit/paraboloid.h and
+    # exact_surface_case); on these 18 cases it is -0.36 to +0.13 mm, mean
+    # -0.19: V_S reaches |z| ~ 9.6 mm, into the rounded edge of the TZ block
+    # where the surface leaves the analytic saddle (that rim alone, on exact
+    # vertices, moves the origin -0.18 mm on average), and the surfaces'
+    # third-order error scatters it by 0.12 mm (SD). Along x_TZ and y_TZ (the
+    # convex circle's centre and radius) it is well determined.
     print("%s: acceptance 1 (TZ origin within 0.3 mm): %s" % (name, "met" if res["TZ"][0] <= 0.3 else "NOT met"))
     check(abs(loc[0]) <= 0.3 and abs(loc[1]) <= 0.3,
           "%s: TZ origin within 0.3 mm of truth along x_TZ and y_TZ (%.3f, %.3f)" % (name, loc[0], loc[1]))
@@ -246,7 +250,7 @@ def phantom_case(seed, noise):
     check(not any(fr[b]["ambiguous"] for b in ("TZ", "MC1", "MC2", "MC3")), "%s: nothing flagged ambiguous" % name)
     mesh = check_conventions(name, d, fr)
     check_patch(name, d, fr, mesh)
-    return d, fr, truth
+    return d, fr, truth, res["TZ"][0] <= 0.3
 
 
 def exact_surface_case(d, truth):
@@ -453,11 +457,14 @@ def main():
             return 77
     os.makedirs(TMP, exist_ok=True)
     first = None
-    for seed, noise in ((1, 0.0), (2, 0.0), (3, 0.0), (4, 0.0), (5, 0.0), (1, 0.05), (3, 0.05), (4, 0.05)):
+    met = []
+    for seed, noise in [(s, 0.0) for s in range(1, 10)] + [(s, 0.05) for s in range(1, 10)]:
         r = phantom_case(seed, noise)
+        met.append(r[3])
         if first is None:
             first = r
-    d, fr, truth = first
+    print("acceptance 1 (TZ origin within 0.3 mm) met on %d of %d phantom cases" % (sum(met), len(met)), flush=True)
+    d, fr, truth, _ = first
     exact_surface_case(d, truth)
     small_selection(d, fr)
     conventions(d)
