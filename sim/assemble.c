@@ -163,9 +163,10 @@ static double nearest_on(const sgrid *g, const double q[3], double out[3])
     return d;
 }
 
-/* Proximal points (TZ frame) go to the nearest of TZ, MC2, MC3, each
- * brought into the TZ frame; distal points (MC1 frame) to MC1. */
-static sd_status snap_ligaments(assemble_model *m, sd_error *err)
+/* Proximal points (TZ frame) against the nearest of TZ, MC2, MC3, each
+ * brought into the TZ frame; distal points (MC1 frame) against MC1; with
+ * snap, moved there. */
+static sd_status locate_ligaments(assemble_model *m, int snap, sd_error *err)
 {
     static const int prox_bones[3] = {ASM_TZ, ASM_MC2, ASM_MC3};
     sgrid g[ASM_BONES];                 /* TZ, MC1 in their frames; MC2, MC3 in the TZ frame */
@@ -198,11 +199,16 @@ static sd_status snap_ligaments(assemble_model *m, sd_error *err)
             if (d < sn->prox_moved) {
                 sn->prox_moved = d;
                 sn->prox_bone = prox_bones[k];
-                memcpy(L->prox, c, sizeof c);
+                memcpy(sn->prox_to, c, sizeof c);
             }
         }
-        sn->dist_moved = nearest_on(&g[ASM_MC1], sn->dist_from, L->dist);
+        sn->dist_moved = nearest_on(&g[ASM_MC1], sn->dist_from, sn->dist_to);
+        if (snap) {
+            memcpy(L->prox, sn->prox_to, sizeof L->prox);
+            memcpy(L->dist, sn->dist_to, sizeof L->dist);
+        }
     }
+    m->snapped = snap;
     for (int b = 0; b < ASM_BONES; b++) {
         sgrid_free(&g[b]);
         mesh_free(&in_tz[b]);
@@ -340,8 +346,8 @@ sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt,
         s = assemble_read_surface(in->bone[b], xform_inverse(m->frame[b]), &m->bone[b], err);
     if (!s)
         s = shift_mc1_attachments(m, in, opt, err);
-    if (!s && opt->snap)
-        s = snap_ligaments(m, err);
+    if (!s)
+        s = locate_ligaments(m, opt->snap, err);
     if (s)
         assemble_free(m);
     return s;
@@ -603,6 +609,21 @@ json_t *assemble_body_json(const assemble_model *m)
     return o;
 }
 
+double assemble_attachment_gap(const assemble_model *m, size_t *which, int *end)
+{
+    double worst = 0;
+    for (size_t i = 0; m->snap && i < m->n_lig; i++)
+        for (int e = 0; e < 2; e++) {
+            double d = e ? m->snap[i].dist_moved : m->snap[i].prox_moved;
+            if (d > worst) {
+                worst = d;
+                *which = i;
+                *end = e;
+            }
+        }
+    return worst;
+}
+
 json_t *assemble_snap_json(const assemble_model *m)
 {
     if (!m->snap)
@@ -614,10 +635,10 @@ json_t *assemble_snap_json(const assemble_model *m)
         json_object_set_new(e, "name", json_string(m->lig[i].name));
         json_object_set_new(e, "prox_bone", json_string(assemble_bone_names[sn->prox_bone]));
         json_object_set_new(e, "prox_from", jsonio_from_vector(sn->prox_from, 3));
-        json_object_set_new(e, "prox_to", jsonio_from_vector(m->lig[i].prox, 3));
+        json_object_set_new(e, "prox_to", jsonio_from_vector(sn->prox_to, 3));
         json_object_set_new(e, "prox_moved_mm", json_real(sn->prox_moved));
         json_object_set_new(e, "dist_from", jsonio_from_vector(sn->dist_from, 3));
-        json_object_set_new(e, "dist_to", jsonio_from_vector(m->lig[i].dist, 3));
+        json_object_set_new(e, "dist_to", jsonio_from_vector(sn->dist_to, 3));
         json_object_set_new(e, "dist_moved_mm", json_real(sn->dist_moved));
         json_array_append_new(a, e);
     }

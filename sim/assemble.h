@@ -25,9 +25,12 @@
  * squares. On the phantom (a whole MC1) the fit is -9.4 mm and takes the
  * lengths from 9.2 mm rms off the thesis's to 2.5 mm.
  *
- * Optionally (SPEC §4, last bullet) each ligament attachment is snapped to
- * the nearest point of a reference bone: proximal points to the nearest of
- * TZ, MC2, MC3 (all fixed, in the TZ frame), distal points to MC1.
+ * Each ligament attachment is located on the reference bones: proximal
+ * points against the nearest of TZ, MC2, MC3 (all fixed, in the TZ frame),
+ * distal points against MC1, and the gaps reported (a ligament attaches on
+ * bone, so a gap of several mm says the table's frames do not fit these
+ * bones). Optionally (SPEC §4, last bullet) each attachment is snapped to
+ * that nearest point.
  *
  * Units: mm, N, s, rad; mass in t, inertia in t mm^2. */
 #ifndef SADDLE_ASSEMBLE_H
@@ -72,12 +75,18 @@ typedef struct {
     int mc1_shift_auto;             /* fit the shift to Table B.1 instead (see above) */
 } assemble_options;
 
-/* A snapped ligament string: where each end went and how far. */
+/* A ligament string against the bones: each end as given (after the MC1
+ * shift), the nearest bone point and the distance to it (what --snap moves). */
 typedef struct {
     int prox_bone;                  /* ASM_TZ, ASM_MC2 or ASM_MC3 */
     double prox_moved, dist_moved;  /* mm */
     double prox_from[3], dist_from[3];
+    double prox_to[3], dist_to[3];  /* the nearest points */
 } assemble_snap;
+
+/* A gap beyond this (mm) between a ligament attachment and its bone is
+ * reported as a warning by saddle-assemble. */
+#define ASM_ATTACHMENT_GAP_WARN 5.0
 
 typedef struct {
     xform frame[ASM_BONES];         /* body frame -> reference-image mm */
@@ -93,7 +102,8 @@ typedef struct {
     ligament_params ligament;
     ligament_row *lig;
     size_t n_lig;
-    assemble_snap *snap;            /* per ligament string when snapped, else NULL */
+    assemble_snap *snap;            /* per ligament string: its ends against the bones */
+    int snapped;                    /* the attachments were moved onto the bones */
     muscle_params muscle;
     muscle_row *mus;
     size_t n_mus;
@@ -161,6 +171,9 @@ sd_status assemble_verify(const assemble_model *m, const char *model_path, const
 /* Report figures: parameters, mass and inertia, snapping. */
 json_t *assemble_body_json(const assemble_model *m);
 json_t *assemble_snap_json(const assemble_model *m);
+/* The largest gap between a ligament attachment and its bone (mm), which
+ * string and end (0 proximal, 1 distal). */
+double assemble_attachment_gap(const assemble_model *m, size_t *which, int *end);
 
 /* The shift applied and the lengths against Table B.1, for the report. */
 json_t *assemble_shift_json(const assemble_model *m);

@@ -65,11 +65,13 @@ static void usage(void)
            "                       bones (proximal: nearest of TZ, MC2, MC3; distal: MC1) and report\n"
            "                       the distances moved (SPEC §4) [off]\n"
            "  --report FILE        JSON side file: inputs, parameters, mass and inertia, the contact\n"
-           "                       at the reference pose, warnings [none]\n"
+           "                       at the reference pose, each ligament end's distance from its\n"
+           "                       bone (attachment_gaps; snap with --snap), warnings [none]\n"
            "  --help               this text\n"
            "\n"
            "A warning (stderr and the report) is given when the cartilage patches do not overlap at\n"
-           "the reference pose or overlap by more than 2h (twice the layer thickness).\n"
+           "the reference pose or overlap by more than 2h (twice the layer thickness), and when\n"
+           "a ligament attachment lies more than 5 mm from its bone (without --snap).\n"
            "Exit status: 0 success, 2 usage error, 3 invalid input data (a frame or pose that is not\n"
            "rigid, a mesh without faces or over 1 m across, a missing entry), 1 other failure.\n");
 }
@@ -152,8 +154,8 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
     json_object_set_new(rs, "ligaments", json_integer((json_int_t)m->n_lig));
     json_object_set_new(rs, "muscles", json_integer((json_int_t)m->n_mus));
     json_object_set_new(rs, "mc1_attachment_shift", assemble_shift_json(m));
-    if (m->snap)
-        json_object_set_new(rs, "snap", assemble_snap_json(m));
+    /* where the ligaments' ends are against the bones; with --snap, where they went */
+    json_object_set_new(rs, m->snapped ? "snap" : "attachment_gaps", assemble_snap_json(m));
     json_object_set(rep, "warnings", warnings);
     return rep;
 }
@@ -307,6 +309,23 @@ int main(int argc, char **argv)
         else
             w[0] = 0;
         if (w[0]) {
+            fprintf(stderr, "saddle-%s: %s: warning: %s\n", VERB, out_path, w);
+            json_array_append_new(warnings, json_string(w));
+        }
+        size_t gi = 0;
+        int ge = 0;
+        double gap = assemble_attachment_gap(&m, &gi, &ge);
+        if (!m.snapped && gap > ASM_ATTACHMENT_GAP_WARN) {
+            static const char *const bone[ASM_BONES] = {"TZ", "MC1", "MC2", "MC3"};
+            size_t n = 0;
+            for (size_t i = 0; i < m.n_lig; i++)
+                n += (m.snap[i].prox_moved > ASM_ATTACHMENT_GAP_WARN) + (m.snap[i].dist_moved > ASM_ATTACHMENT_GAP_WARN);
+            snprintf(w, sizeof w,
+                     "%zu ligament attachments lie more than %g mm from their bones (worst: %s %s, %.1f mm from %s): "
+                     "the attachment table is in the thesis's frames and does not fit these bones; --snap moves "
+                     "them onto the bones, or give attachments for this subject",
+                     n, ASM_ATTACHMENT_GAP_WARN, m.lig[gi].name, ge ? "distal" : "proximal", gap,
+                     bone[ge ? ASM_MC1 : m.snap[gi].prox_bone]);
             fprintf(stderr, "saddle-%s: %s: warning: %s\n", VERB, out_path, w);
             json_array_append_new(warnings, json_string(w));
         }

@@ -285,10 +285,18 @@ def check_truth(name, model_path, truth, tol):
     return angdist(ref[:3, :3], true_ref[:3, :3]), float(np.linalg.norm(ref[:3, 3] - true_ref[:3, 3]))
 
 
+GAP_WORDS = "ligament attachments lie more than"
+
+
+def contact_warnings(rep):
+    """The report's warnings other than the attachment gaps' (check_gaps)."""
+    return [w for w in rep["warnings"] if GAP_WORDS not in w]
+
+
 def check_contact(rep, name):
     c = rep["summary"]["reference_contact"]
     check(c["active_elements"] > 100 and 0.1 < c["mean_penetration_mm"] < 0.3 and c["max_penetration_mm"] < 2
-          and rep["warnings"] == [] and c["force_N"][1] > 0,
+          and contact_warnings(rep) == [] and c["force_N"][1] > 0,
           "%s: reference contact %d elements, %.1f mm^2, mean %.3f / max %.3f mm overlap (phantom ~0.2), force "
           "%.2f N pushing MC1 distally, no warning" % (
               name, c["active_elements"], c["contact_area_mm2"], c["mean_penetration_mm"], c["max_penetration_mm"],
@@ -354,6 +362,33 @@ def closest_on_mesh(p, v, f):
     return float(dist[i]), best[i]
 
 
+def check_gaps(model, report, stderr):
+    """Without --snap: each ligament end's distance from its bone (proximal:
+    nearest of TZ, MC2, MC3 in the TZ frame; distal: MC1), against the
+    closest points found here, and the warning for those beyond 5 mm."""
+    m, rep = load(model), load(report)
+    s = surfaces(model)
+    F = {b: np.asarray(m["bodies"][b]["frame"]) for b in ("tz", "mc1", "mc2", "mc3")}
+    fixed = {b: (apply(np.linalg.inv(F["tz"]) @ F[b], s[b][0]), s[b][1]) for b in ("tz", "mc2", "mc3")}
+    gaps = rep["summary"].get("attachment_gaps") or []
+    worst, far = 0.0, 0
+    for g, lig in zip(gaps, m["ligaments"]["strings"]):
+        prox, dist = np.asarray(lig["prox"]), np.asarray(lig["dist"])
+        dp = {b: closest_on_mesh(prox, *fixed[b])[0] for b in fixed}
+        dd = closest_on_mesh(dist, *s["mc1"])[0]
+        worst = max(worst, abs(g["prox_moved_mm"] - min(dp.values())), abs(g["dist_moved_mm"] - dd),
+                    np.abs(np.asarray(g["prox_from"]) - prox).max())
+        far += (min(dp.values()) > 5) + (dd > 5)
+    check(len(gaps) == len(m["ligaments"]["strings"]) and worst < 1e-9 and "snap" not in rep["summary"],
+          "attachment_gaps: every ligament end's distance from its bone as computed here (largest difference "
+          "%.2g mm); the attachments unmoved" % worst)
+    warned = [w for w in rep["warnings"] if GAP_WORDS in w]
+    check((far == 0 and not warned and GAP_WORDS not in stderr) or
+          (far > 0 and len(warned) == 1 and warned[0].startswith("%d ligament attachments" % far) and
+           GAP_WORDS in stderr),
+          "%d ligament ends more than 5 mm from their bones: %s" % (far, warned[0] if warned else "no warning"))
+
+
 def check_snap(inputs):
     _, model, report = assemble(inputs, os.path.join(TMP, "snap"), "--snap", "--cartilage-thickness", "0.9")
     m, rep = load(model), load(report)
@@ -379,6 +414,8 @@ def check_snap(inputs):
           "MC2, MC3), distances as reported (largest difference %.2g); moved mm prox/dist: %s" % (worst,
                                                                                                 ", ".join(moved)))
     check(m["muscles"]["strings"][0]["prox"] == [-7.16, 23.32, -7.40], "--snap leaves the muscles alone")
+    check(not any(GAP_WORDS in w for w in rep["warnings"]) and "attachment_gaps" not in rep["summary"],
+          "--snap: no attachment-gap warning (the ends are on the bones)")
 
 
 def check_bad(inputs):
@@ -502,11 +539,10 @@ def check_warnings(inputs, truth):
         r, model, report = assemble(ins, d)
         rep = load(report)
         c = rep["summary"]["reference_contact"]
-        check(word in r.stderr and len(rep["warnings"]) == 1 and word in rep["warnings"][0]
-              and os.path.isfile(model),
+        cw = contact_warnings(rep)
+        check(word in r.stderr and len(cw) == 1 and word in cw[0] and os.path.isfile(model),
               "MC1 moved %+g mm distally: warning \"%s\" (max penetration %.2f mm, %d elements), model written"
-              % (shift, rep["warnings"][0] if rep["warnings"] else "", c["max_penetration_mm"],
-                 c["active_elements"]))
+              % (shift, cw[0] if cw else "", c["max_penetration_mm"], c["active_elements"]))
 
 
 def main():
@@ -516,8 +552,9 @@ def main():
     os.makedirs(TMP, exist_ok=True)
     inputs, truth = make_subject()
 
-    _, model, report = assemble(inputs, os.path.join(TMP, "a", "model"))
+    r0, model, report = assemble(inputs, os.path.join(TMP, "a", "model"))
     m, rep = check_format(model, report)
+    check_gaps(model, report, r0.stderr)
     check_composition(inputs, model)
     deg, mm = check_truth("pipeline frames and poses", model, truth, 0.3)
     sh = rep["summary"]["mc1_attachment_shift"]
