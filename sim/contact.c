@@ -1,6 +1,7 @@
 #include "contact.h"
 
 #include <math.h>
+#include <stdatomic.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -227,7 +228,26 @@ typedef struct {
     size_t active, tangent;
     double area, max_pen, pen_area, fn;
     vec3 F, M, cop_num;     /* on MC1, slave frame; cop_num = sum F_n C_k */
+    size_t warm, cold;      /* elements answered from the cache, and renewed */
 } pass_sums;
+
+/* b's sums added to a's: a pass is summed unit by unit (UNIT elements,
+ * eval_units), always in the units' order, so that one thread and the
+ * two of contact_cache_set_threads give the same bits. */
+static void sums_add(pass_sums *a, const pass_sums *b)
+{
+    a->active += b->active;
+    a->tangent += b->tangent;
+    a->area += b->area;
+    a->max_pen = b->max_pen > a->max_pen ? b->max_pen : a->max_pen;
+    a->pen_area += b->pen_area;
+    a->fn += b->fn;
+    a->F = vec3_add(a->F, b->F);
+    a->M = vec3_add(a->M, b->M);
+    a->cop_num = vec3_add(a->cop_num, b->cop_num);
+    a->warm += b->warm;
+    a->cold += b->cold;
+}
 
 /* Can any master ray reach the slave? Box of the master's centroids,
  * grown by the longest reach g of a ray (either way), moved into the
@@ -305,8 +325,10 @@ typedef struct {
 struct contact_cache {
     double radius;
     pass_cache pass[2];
-    size_t warm[2], cold[2];    /* per pass: the passes may run on two threads */
-    worker *helper;             /* runs the second pass (contact_cache_set_threads) */
+    pass_sums *units;           /* the units' sums when two threads share an evaluation */
+    size_t nunits;
+    size_t warm[2], cold[2];    /* per pass */
+    worker *helper;             /* takes units beside the caller (contact_cache_set_threads) */
 };
 
 /* The motion of the master's rays (in the slave frame) between the epoch
@@ -528,9 +550,62 @@ static void element_active(contact_element *E, int tangent, double u, double fn,
 /* The body of a pass; inlined into run_pass_fast (no details: the hot
  * path) and run_pass_el (per-element details), so that the compiler can
  * drop what the hot path does not need. */
+/* The pass's cache at this pose, before its elements are run (on one or
+ * two threads): forget certificates made for other rays, and start a new
+ * epoch here once the newest has seen a motion of r / EPOCHS. NULL: no
+ * cache for this pass. */
+static pass_cache *pass_cache_at(const contact_surface *Ms, const contact_params *p, const pass_kin *k,
+                                 contact_cache *cache, int which)
+{
+    if (!cache || cache->pass[which].ne != Ms->ne)
+        return NULL;
+    pass_cache *pc = &cache->pass[which];
+    const double s = p->search_distance, back = p->partial_elements ? Ms->rmax : 0, r = cache->radius;
+    if (pc->search != s || pc->back != back)
+        for (int e = 0; e < EPOCHS; e++)
+            pc->ep[e].id = 0;       /* other rays: nothing holds */
+    const double orth = orth_error(&k->R);
+    double Dcur = INFINITY;
+    if (pc->ep[pc->cur].id)
+        Dcur = motion_all(Ms, epoch_motion(Ms, &pc->ep[pc->cur], k, orth), s + back);
+    if (!(Dcur < r / EPOCHS)) {
+        /* a new epoch at this pose in place of the oldest */
+        int e = pc->ep[pc->cur].id ? (pc->cur + 1) % EPOCHS : pc->cur;
+        if (++pc->next_id >= UINT32_MAX / EPOCHS)
+            pc->next_id = 1;
+        pc->ep[e].id = EPOCHS * pc->next_id + (uint32_t)e;
+        pc->ep[e].R0 = k->R;
+        memcpy(pc->ep[e].t0, k->t, sizeof pc->ep[e].t0);
+        pc->ep[e].orth = orth;
+        pc->cur = e;
+        pc->search = s;
+        pc->back = back;
+    }
+    return pc;
+}
+
+/* A pass runs its elements in chunks (of whole lanes); the threads share
+ * them in units of a few chunks. */
+enum { CHUNK = 128, UNIT = 2 * CHUNK };
+
+/* One pass at one pose, what all its elements share: the master and
+ * slave, the kinematics, the cache as pass_cache_at left it (read only
+ * but for the certificates of the elements being run), the motion since
+ * each live epoch, and whether any ray can reach the slave. */
+typedef struct {
+    const contact_surface *Ms, *S;
+    const pass_kin *k;
+    pass_cache *pc;
+    double r;
+    motion mo[EPOCHS];
+    int touch;
+} pass_at;
+
+/* The body of a pass over its elements [e0, e1) (e0 a multiple of CHUNK). */
 static inline __attribute__((always_inline)) void
 run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact_params *p, const pass_kin *k,
-              pass_sums *o, contact_element *el, contact_cache *cache, int which)
+              pass_sums *o, contact_element *el, pass_cache *pc, double r, const motion *mo, int touch, size_t e0,
+              size_t e1)
 {
     memset(o, 0, sizeof *o);
     if (el) {
@@ -542,37 +617,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const double s = p->search_distance;
     const int partial = p->partial_elements;
     const double back = partial ? Ms->rmax : 0;     /* the longest reach behind a centroid */
-    pass_cache *pc = NULL;
-    double Dcur = INFINITY, r = 0;
-    motion mo[EPOCHS];
-    if (cache && !el && cache->pass[which].ne == Ms->ne) {
-        pc = &cache->pass[which];
-        r = cache->radius;
-        if (pc->search != s || pc->back != back)
-            for (int e = 0; e < EPOCHS; e++)
-                pc->ep[e].id = 0;       /* other rays: nothing holds */
-        const double orth = orth_error(&k->R);
-        for (int e = 0; e < EPOCHS; e++)
-            mo[e] = pc->ep[e].id ? epoch_motion(Ms, &pc->ep[e], k, orth) : (motion){INFINITY, INFINITY};
-        if (pc->ep[pc->cur].id)
-            Dcur = motion_all(Ms, mo[pc->cur], s + back);
-        if (!(Dcur < r / EPOCHS)) {
-            /* a new epoch at this pose in place of the oldest */
-            int e = pc->ep[pc->cur].id ? (pc->cur + 1) % EPOCHS : pc->cur;
-            if (++pc->next_id >= UINT32_MAX / EPOCHS)
-                pc->next_id = 1;
-            pc->ep[e].id = EPOCHS * pc->next_id + (uint32_t)e;
-            pc->ep[e].R0 = k->R;
-            memcpy(pc->ep[e].t0, k->t, sizeof pc->ep[e].t0);
-            pc->ep[e].orth = orth;
-            mo[e] = (motion){0, 0};
-            pc->cur = e;
-            pc->search = s;
-            pc->back = back;
-            Dcur = 0;
-        }
-    }
-    if (!el && !pass_may_touch(Ms, S, k, s + back))
+    if (!el && !touch)
         return;
     const double R00 = k->R.m[0][0], R01 = k->R.m[0][1], R02 = k->R.m[0][2], R10 = k->R.m[1][0], R11 = k->R.m[1][1],
                  R12 = k->R.m[1][2], R20 = k->R.m[2][0], R21 = k->R.m[2][1], R22 = k->R.m[2][2];
@@ -589,7 +634,6 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * their forces; two short loops keep more independent work in flight.
      * The active elements go to arrays (one per quantity, padded to whole
      * slots), which the force loop without friction takes in lanes. */
-    enum { CHUNK = 128 };
     size_t ai[CHUNK + SLOTS];
     uint32_t ali[CHUNK + SLOTS];    /* the slave triangle (leaf order) each active element's ray hit */
     int apart[CHUNK + SLOTS];
@@ -626,8 +670,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * lane the scalar arithmetic of the transform and of contact_tri_hit2,
      * so the same bits); (3) the others one by one; (4) the active ones in
      * element order to the force loop's arrays. */
-    for (size_t i0 = 0; i0 < Ms->ne; i0 += CHUNK) {
-        size_t i1 = i0 + CHUNK < Ms->ne ? i0 + CHUNK : Ms->ne, na = 0;
+    for (size_t i0 = e0; i0 < e1; i0 += CHUNK) {
+        size_t i1 = i0 + CHUNK < e1 ? i0 + CHUNK : e1, na = 0;
         uint32_t wi[CHUNK], wli[CHUNK];
         int wnt[CHUNK];
         unsigned char wmode[CHUNK], wok[CHUNK];
@@ -977,10 +1021,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
         }
         active += na;
     }
-    if (pc) {
-        cache->warm[which] += nwarm;
-        cache->cold[which] += ncold;
-    }
+    o->warm = nwarm;
+    o->cold = ncold;
     /* the slots (zero with friction, which runs on the scalar sums), in a fixed order */
     double tot[SUM_N - 1];
     for (int q = 0; q < SUM_N - 1; q++)
@@ -1006,16 +1048,15 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     o->max_pen = max_pen;
 }
 
-static void run_pass_fast(const contact_surface *Ms, const contact_surface *S, const contact_params *p,
-                          const pass_kin *k, pass_sums *o, contact_cache *cache, int which)
+static void run_pass_fast(const pass_at *a, const contact_params *p, pass_sums *o, size_t e0, size_t e1)
 {
-    run_pass_body(Ms, S, p, k, o, NULL, cache, which);
+    run_pass_body(a->Ms, a->S, p, a->k, o, NULL, a->pc, a->r, a->mo, a->touch, e0, e1);
 }
 
 static void run_pass_el(const contact_surface *Ms, const contact_surface *S, const contact_params *p, const pass_kin *k,
                         pass_sums *o, contact_element *el)
 {
-    run_pass_body(Ms, S, p, k, o, el, NULL, 0);
+    run_pass_body(Ms, S, p, k, o, el, NULL, 0, NULL, 1, 0, Ms->ne);
 }
 
 sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *tz, double radius, contact_cache **out,
@@ -1029,6 +1070,12 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
         return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
     c->radius = radius;
     const contact_surface *masters[2] = {mc1, tz};
+    c->nunits = (mc1->ne + UNIT - 1) / UNIT + (tz->ne + UNIT - 1) / UNIT;
+    c->units = malloc((c->nunits ? c->nunits : 1) * sizeof *c->units);
+    if (!c->units) {
+        free(c);
+        return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
+    }
     for (int i = 0; i < 2; i++) {
         c->pass[i].ne = masters[i]->ne;
         c->pass[i].head = calloc(masters[i]->ne, sizeof *c->pass[i].head);
@@ -1067,6 +1114,7 @@ void contact_cache_free(contact_cache *c)
     if (!c)
         return;
     worker_free(c->helper);
+    free(c->units);
     for (int i = 0; i < 2; i++) {
         free(c->pass[i].head);
         free(c->pass[i].epoch);
@@ -1162,18 +1210,64 @@ static void finish(const pass_sums *a, const pass_sums *b, const contact_motion 
     r->moment_mc1 = mat3_apply(Rt, r->moment);
 }
 
-typedef struct {
-    const contact_surface *Ms, *S;
-    const contact_params *p;
-    pass_kin k;
-    pass_sums *o;
-    contact_cache *cache;
-} pass_job;
-
-static void run_pass_job(void *arg)
+/* The pass at this pose: its cache brought to this pose (pass_cache_at),
+ * the epochs' motions, whether it can touch. */
+static void pass_at_pose(pass_at *a, const contact_surface *Ms, const contact_surface *S, const contact_params *p,
+                         const pass_kin *k, contact_cache *cache, int which)
 {
-    pass_job *j = arg;
-    run_pass_fast(j->Ms, j->S, j->p, &j->k, j->o, j->cache, 1);
+    memset(a, 0, sizeof *a);
+    a->Ms = Ms;
+    a->S = S;
+    a->k = k;
+    a->pc = pass_cache_at(Ms, p, k, cache, which);
+    a->r = a->pc ? cache->radius : 0;
+    if (a->pc) {
+        const double orth = orth_error(&k->R);
+        for (int e = 0; e < EPOCHS; e++)
+            a->mo[e] = a->pc->ep[e].id ? epoch_motion(Ms, &a->pc->ep[e], k, orth) : (motion){INFINITY, INFINITY};
+    }
+    a->touch = pass_may_touch(Ms, S, k, p->search_distance + (p->partial_elements ? Ms->rmax : 0));
+}
+
+/* The units of both passes (pass 0's first), claimed by the caller from
+ * the front and, with a helper, by the helper from the back, until they
+ * meet: each unit mostly keeps to one thread (and its certificates to one
+ * core's cache), and the meeting point follows the work. Each unit writes
+ * its own sums and its elements' certificates only, so who runs which
+ * never changes the result. */
+typedef struct {
+    const contact_params *p;
+    const pass_at *at[2];
+    size_t nunit[2], total;
+    _Atomic uint64_t span;  /* the units not yet claimed: front << 32 | back (one past) */
+    pass_sums *us;          /* per unit */
+} eval_job;
+
+static void eval_unit(const eval_job *j, size_t u)
+{
+    const int i = u >= j->nunit[0];
+    const pass_at *a = j->at[i];
+    const size_t e0 = (i ? u - j->nunit[0] : u) * UNIT, e1 = e0 + UNIT < a->Ms->ne ? e0 + UNIT : a->Ms->ne;
+    run_pass_fast(a, j->p, &j->us[u], e0, e1);
+}
+
+/* from_back 0: the caller's side, 1: the helper's */
+static void eval_claim(eval_job *j, int from_back)
+{
+    uint64_t sp = atomic_load_explicit(&j->span, memory_order_relaxed);
+    for (;;) {
+        const uint64_t lo = sp >> 32, hi = sp & 0xffffffffu;
+        if (lo >= hi)
+            return;
+        const uint64_t next = from_back ? (lo << 32 | (hi - 1)) : ((lo + 1) << 32 | hi);
+        if (atomic_compare_exchange_weak_explicit(&j->span, &sp, next, memory_order_relaxed, memory_order_relaxed))
+            eval_unit(j, (size_t)(from_back ? hi - 1 : lo));
+    }
+}
+
+static void eval_helper(void *arg)
+{
+    eval_claim(arg, 1);
 }
 
 void contact_eval(const contact_surface *mc1, const contact_surface *tz, const contact_params *p,
@@ -1181,29 +1275,53 @@ void contact_eval(const contact_surface *mc1, const contact_surface *tz, const c
 {
     pass_sums s[2];
     memset(s, 0, sizeof s);
-    int run[2] = {p->mode != CONTACT_TZ_MASTER, p->mode != CONTACT_MC1_MASTER};
-    pass_kin k;
-    /* with a helper, the TZ-master pass runs there meanwhile: each pass writes only its own
-     * sums and cache */
-    pass_job job = {.Ms = tz, .S = mc1, .p = p, .o = &s[1], .cache = cache};
-    const int helped = run[0] && run[1] && cache && cache->helper;
-    if (run[1]) {
-        kinematics(m, 0, &job.k);
-        if (helped)
-            worker_post(cache->helper, run_pass_job, &job);
+    const int run[2] = {p->mode != CONTACT_TZ_MASTER, p->mode != CONTACT_MC1_MASTER};
+    const contact_surface *master[2] = {mc1, tz}, *slave[2] = {tz, mc1};
+    pass_kin k[2];
+    pass_at at[2];
+    eval_job job = {.p = p};
+    for (int i = 0; i < 2; i++)
+        if (run[i]) {
+            kinematics(m, i == 0, &k[i]);
+            pass_at_pose(&at[i], master[i], slave[i], p, &k[i], cache, i);
+            job.at[i] = &at[i];
+            job.nunit[i] = (master[i]->ne + UNIT - 1) / UNIT;
+        }
+    job.total = job.nunit[0] + job.nunit[1];
+    if (cache && cache->helper && job.total > 1 && job.total <= cache->nunits) {
+        /* both threads claim units until they meet; then the sums in the units' order */
+        atomic_init(&job.span, (uint64_t)0 << 32 | job.total);
+        job.us = cache->units;
+        worker_post(cache->helper, eval_helper, &job);
+        eval_claim(&job, 0);
+        worker_wait(cache->helper);
+        for (size_t u = 0; u < job.total; u++) {
+            const int i = u >= job.nunit[0];
+            if (u == (i ? job.nunit[0] : 0))
+                s[i] = job.us[u];
+            else
+                sums_add(&s[i], &job.us[u]);
+        }
+    } else {
+        for (int i = 0; i < 2; i++)
+            for (size_t v = 0; v < job.nunit[i]; v++) {
+                pass_sums o;
+                const size_t e0 = v * UNIT;
+                run_pass_fast(&at[i], p, &o, e0, e0 + UNIT < master[i]->ne ? e0 + UNIT : master[i]->ne);
+                if (v == 0)
+                    s[i] = o;
+                else
+                    sums_add(&s[i], &o);
+            }
     }
-    if (run[0]) {
-        kinematics(m, 1, &k);
-        run_pass_fast(mc1, tz, p, &k, &s[0], cache, 0);
-        sums_to_tz(&s[0], 1, m);
-    }
-    if (run[1]) {
-        if (helped)
-            worker_wait(cache->helper);
-        else
-            run_pass_job(&job);
-        sums_to_tz(&s[1], 0, m);
-    }
+    for (int i = 0; i < 2; i++)
+        if (run[i]) {
+            if (cache) {
+                cache->warm[i] += s[i].warm;
+                cache->cold[i] += s[i].cold;
+            }
+            sums_to_tz(&s[i], i == 0, m);
+        }
     if (run[0] && run[1])
         finish(&s[0], &s[1], m, total);
     else

@@ -56,7 +56,7 @@ static void usage(void)
            "                       the MC1 origin) and translation (mm) per evaluation, like an\n"
            "                       integrator's successive states [0.002,0.002]\n"
            "  --cache-radius R     radius of the coherence cache, mm [0.05]\n"
-           "  --threads N          the cached evaluations on 1 or 2 threads (the two passes) [1]\n"
+           "  --threads N          the cached evaluations on 1 or 2 threads (the passes' elements shared) [1]\n"
            "  --report FILE        JSON side file: inputs, parameters, the result [none]\n"
            "  --help               this text\n"
            "\n"

@@ -82,7 +82,7 @@ static void usage(void)
            "                       OUT.partial.csv are written: the report's \"complete\": false\n"
            "                       carries the outcome (for pipelines that tabulate such runs)\n"
            "  --cache-radius R     contact coherence cache radius, mm; 0: none [0.2]\n"
-           "  --threads N          1, or 2: the contact's two passes at once (needs the cache; a\n"
+           "  --threads N          1, or 2: the contact's elements on two threads (needs the cache; a\n"
            "                       helper thread spins between evaluations: for one run on an\n"
            "                       idle machine, not for parallel runs) [1]; same results\n"
            "  --exact-output       stop the integrator on every output time rather than take the\n"

@@ -364,7 +364,7 @@ def main():
         check(p.returncode == 0 and fp.read() == first, "deterministic: byte-identical CSV from a second run")
     p = simulate("--duration", "0.12", "--threads", "2", *eq_args, model_path, flexion, path("flexion-t2.csv"))
     with open(path("flexion-t2.csv"), "rb") as fp:
-        check(p.returncode == 0 and fp.read() == first, "--threads 2 (the contact's passes at once): the same bytes")
+        check(p.returncode == 0 and fp.read() == first, "--threads 2 (the contact's elements on two threads): the same bytes")
     p = simulate("--duration", "0.12", "--jacobian", "dq", "--report", path("dq.json"), *eq_args, model_path,
                  flexion, path("dq.csv"))
     Tq = Table(path("dq.csv"))
