@@ -133,11 +133,12 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
                             sd_error *err);
 void contact_cache_free(contact_cache *c);
 /* threads 2: contact_eval with this cache shares its two passes' elements
- * between the caller's thread and a helper thread the cache owns, about
- * half each (the larger pass is summed in two stretches whatever the
- * threads, so the results are the same bit for bit); the helper spins
- * briefly between evaluations: for one simulation on an otherwise idle
- * machine, not for many at once. 1 (the default): no helper. */
+ * between the caller's thread and a helper thread the cache owns (in
+ * units that the two claim from either end until they meet; each unit
+ * summed on its own and the units added in order whatever the threads,
+ * so the results are the same bit for bit); the helper spins briefly
+ * between evaluations: for one simulation on an otherwise idle machine,
+ * not for many at once. 1 (the default): no helper. */
 sd_status contact_cache_set_threads(contact_cache *c, int threads, sd_error *err);
 /* Elements answered from the cache and elements that needed the tree. */
 void contact_cache_stats(const contact_cache *c, size_t *warm, size_t *cold);
