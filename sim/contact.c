@@ -1243,12 +1243,17 @@ typedef struct {
     pass_sums *us;          /* per unit */
 } eval_job;
 
+/* Unit v of a pass: its elements [v UNIT, (v + 1) UNIT). */
+static void run_unit(const pass_at *a, const contact_params *p, size_t v, pass_sums *o)
+{
+    const size_t e0 = v * UNIT;
+    run_pass_fast(a, p, o, e0, e0 + UNIT < a->Ms->ne ? e0 + UNIT : a->Ms->ne);
+}
+
 static void eval_unit(const eval_job *j, size_t u)
 {
     const int i = u >= j->nunit[0];
-    const pass_at *a = j->at[i];
-    const size_t e0 = (i ? u - j->nunit[0] : u) * UNIT, e1 = e0 + UNIT < a->Ms->ne ? e0 + UNIT : a->Ms->ne;
-    run_pass_fast(a, j->p, &j->us[u], e0, e1);
+    run_unit(j->at[i], j->p, i ? u - j->nunit[0] : u, &j->us[u]);
 }
 
 /* from_back 0: the caller's side, 1: the helper's */
@@ -1295,25 +1300,19 @@ void contact_eval(const contact_surface *mc1, const contact_surface *tz, const c
         worker_post(cache->helper, eval_helper, &job);
         eval_claim(&job, 0);
         worker_wait(cache->helper);
-        for (size_t u = 0; u < job.total; u++) {
-            const int i = u >= job.nunit[0];
-            if (u == (i ? job.nunit[0] : 0))
-                s[i] = job.us[u];
-            else
-                sums_add(&s[i], &job.us[u]);
-        }
-    } else {
-        for (int i = 0; i < 2; i++)
-            for (size_t v = 0; v < job.nunit[i]; v++) {
-                pass_sums o;
-                const size_t e0 = v * UNIT;
-                run_pass_fast(&at[i], p, &o, e0, e0 + UNIT < master[i]->ne ? e0 + UNIT : master[i]->ne);
-                if (v == 0)
-                    s[i] = o;
-                else
-                    sums_add(&s[i], &o);
-            }
     }
+    for (int i = 0; i < 2; i++)
+        for (size_t v = 0; v < job.nunit[i]; v++) {
+            pass_sums o;
+            if (job.us)
+                o = job.us[i ? job.nunit[0] + v : v];
+            else
+                run_unit(&at[i], p, v, &o);
+            if (v == 0)
+                s[i] = o;
+            else
+                sums_add(&s[i], &o);
+        }
     for (int i = 0; i < 2; i++)
         if (run[i]) {
             if (cache) {
