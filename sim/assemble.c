@@ -609,19 +609,23 @@ json_t *assemble_body_json(const assemble_model *m)
     return o;
 }
 
-double assemble_attachment_gap(const assemble_model *m, size_t *which, int *end)
+size_t assemble_attachment_gaps(const assemble_model *m, double limit, double *gap, size_t *which, int *end)
 {
-    double worst = 0;
+    size_t n = 0;
+    *gap = 0;
+    *which = 0;
+    *end = 0;
     for (size_t i = 0; m->snap && i < m->n_lig; i++)
         for (int e = 0; e < 2; e++) {
             double d = e ? m->snap[i].dist_moved : m->snap[i].prox_moved;
-            if (d > worst) {
-                worst = d;
+            n += d > limit;
+            if (d > *gap) {
+                *gap = d;
                 *which = i;
                 *end = e;
             }
         }
-    return worst;
+    return n;
 }
 
 json_t *assemble_snap_json(const assemble_model *m)

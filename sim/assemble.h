@@ -171,9 +171,10 @@ sd_status assemble_verify(const assemble_model *m, const char *model_path, const
 /* Report figures: parameters, mass and inertia, snapping. */
 json_t *assemble_body_json(const assemble_model *m);
 json_t *assemble_snap_json(const assemble_model *m);
-/* The largest gap between a ligament attachment and its bone (mm), which
- * string and end (0 proximal, 1 distal). */
-double assemble_attachment_gap(const assemble_model *m, size_t *which, int *end);
+/* How many ligament ends lie more than limit mm from their bones; the
+ * largest gap (mm, 0 without ligaments), its string and end (0 proximal,
+ * 1 distal). */
+size_t assemble_attachment_gaps(const assemble_model *m, double limit, double *gap, size_t *which, int *end);
 
 /* The shift applied and the lengths against Table B.1, for the report. */
 json_t *assemble_shift_json(const assemble_model *m);

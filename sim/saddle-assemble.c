@@ -312,14 +312,12 @@ int main(int argc, char **argv)
             fprintf(stderr, "saddle-%s: %s: warning: %s\n", VERB, out_path, w);
             json_array_append_new(warnings, json_string(w));
         }
-        size_t gi = 0;
-        int ge = 0;
-        double gap = assemble_attachment_gap(&m, &gi, &ge);
-        if (!m.snapped && gap > ASM_ATTACHMENT_GAP_WARN) {
+        size_t gi;
+        int ge;
+        double gap;
+        size_t n = assemble_attachment_gaps(&m, ASM_ATTACHMENT_GAP_WARN, &gap, &gi, &ge);
+        if (!m.snapped && n > 0) {
             static const char *const bone[ASM_BONES] = {"TZ", "MC1", "MC2", "MC3"};
-            size_t n = 0;
-            for (size_t i = 0; i < m.n_lig; i++)
-                n += (m.snap[i].prox_moved > ASM_ATTACHMENT_GAP_WARN) + (m.snap[i].dist_moved > ASM_ATTACHMENT_GAP_WARN);
             snprintf(w, sizeof w,
                      "%zu ligament attachments lie more than %g mm from their bones (worst: %s %s, %.1f mm from %s): "
                      "the attachment table is in the thesis's frames and does not fit these bones; --snap moves "
