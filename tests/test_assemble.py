@@ -362,23 +362,35 @@ def closest_on_mesh(p, v, f):
     return float(dist[i]), best[i]
 
 
+def nearest_on_bones(model):
+    """f(prox, dist) -> (proximal bone, (distance, point)), (distance, point)
+    on MC1: the closest points of the model's bones, found here (proximal:
+    the nearest of TZ, MC2, MC3 in the TZ frame)."""
+    m, s = load(model), surfaces(model)
+    F = {b: np.asarray(m["bodies"][b]["frame"]) for b in ("tz", "mc1", "mc2", "mc3")}
+    fixed = {b: (apply(np.linalg.inv(F["tz"]) @ F[b], s[b][0]), s[b][1]) for b in ("tz", "mc2", "mc3")}
+
+    def nearest(prox, dist):
+        dp = {b: closest_on_mesh(prox, *fixed[b]) for b in fixed}
+        bone = min(dp, key=lambda b: dp[b][0])
+        return bone, dp[bone], closest_on_mesh(dist, *s["mc1"])
+    return nearest
+
+
 def check_gaps(model, report, stderr):
     """Without --snap: each ligament end's distance from its bone (proximal:
     nearest of TZ, MC2, MC3 in the TZ frame; distal: MC1), against the
     closest points found here, and the warning for those beyond 5 mm."""
     m, rep = load(model), load(report)
-    s = surfaces(model)
-    F = {b: np.asarray(m["bodies"][b]["frame"]) for b in ("tz", "mc1", "mc2", "mc3")}
-    fixed = {b: (apply(np.linalg.inv(F["tz"]) @ F[b], s[b][0]), s[b][1]) for b in ("tz", "mc2", "mc3")}
+    nearest = nearest_on_bones(model)
     gaps = rep["summary"].get("attachment_gaps") or []
     worst, far = 0.0, 0
     for g, lig in zip(gaps, m["ligaments"]["strings"]):
         prox, dist = np.asarray(lig["prox"]), np.asarray(lig["dist"])
-        dp = {b: closest_on_mesh(prox, *fixed[b])[0] for b in fixed}
-        dd = closest_on_mesh(dist, *s["mc1"])[0]
-        worst = max(worst, abs(g["prox_moved_mm"] - min(dp.values())), abs(g["dist_moved_mm"] - dd),
+        _, (dp, _), (dd, _) = nearest(prox, dist)
+        worst = max(worst, abs(g["prox_moved_mm"] - dp), abs(g["dist_moved_mm"] - dd),
                     np.abs(np.asarray(g["prox_from"]) - prox).max())
-        far += (min(dp.values()) > 5) + (dd > 5)
+        far += (dp > 5) + (dd > 5)
     check(len(gaps) == len(m["ligaments"]["strings"]) and worst < 1e-9 and "snap" not in rep["summary"],
           "attachment_gaps: every ligament end's distance from its bone as computed here (largest difference "
           "%.2g mm); the attachments unmoved" % worst)
@@ -393,19 +405,15 @@ def check_snap(inputs):
     _, model, report = assemble(inputs, os.path.join(TMP, "snap"), "--snap", "--cartilage-thickness", "0.9")
     m, rep = load(model), load(report)
     check(m["contact"]["cartilage_thickness_mm"] == 0.9, "--cartilage-thickness 0.9 reaches the model file")
-    s = surfaces(model)
-    F = {b: np.asarray(m["bodies"][b]["frame"]) for b in ("tz", "mc1", "mc2", "mc3")}
-    fixed = {b: (apply(np.linalg.inv(F["tz"]) @ F[b], s[b][0]), s[b][1]) for b in ("tz", "mc2", "mc3")}
+    nearest = nearest_on_bones(model)
     orig = read_csv(os.path.join(DATA, "ligaments.csv"))
     worst, moved = 0.0, []
     for row, sn, lig in zip(orig, rep["summary"]["snap"], m["ligaments"]["strings"]):
         prox = np.array([float(row["prox_%s_mm" % a]) for a in "xyz"])
         dist = np.array([float(row["dist_%s_mm" % a]) for a in "xyz"])
-        dp = {b: closest_on_mesh(prox, *fixed[b]) for b in fixed}
-        bone = min(dp, key=lambda b: dp[b][0])
-        dd = closest_on_mesh(dist, *s["mc1"])
-        worst = max(worst, abs(sn["prox_moved_mm"] - dp[bone][0]), abs(sn["dist_moved_mm"] - dd[0]),
-                    np.abs(np.asarray(lig["prox"]) - dp[bone][1]).max(), np.abs(np.asarray(lig["dist"]) - dd[1]).max(),
+        bone, dp, dd = nearest(prox, dist)
+        worst = max(worst, abs(sn["prox_moved_mm"] - dp[0]), abs(sn["dist_moved_mm"] - dd[0]),
+                    np.abs(np.asarray(lig["prox"]) - dp[1]).max(), np.abs(np.asarray(lig["dist"]) - dd[1]).max(),
                     abs(np.linalg.norm(np.asarray(lig["prox"]) - prox) - sn["prox_moved_mm"]),
                     np.abs(np.asarray(sn["prox_from"]) - prox).max())
         worst = max(worst, 0 if sn["prox_bone"] == bone else np.inf)
