@@ -232,7 +232,7 @@ typedef struct {
 } pass_sums;
 
 /* b's sums added to a's: a pass is summed unit by unit (UNIT elements,
- * eval_units), always in the units' order, so that one thread and the
+ * run_unit), always in the units' order, so that one thread and the
  * two of contact_cache_set_threads give the same bits. */
 static void sums_add(pass_sums *a, const pass_sums *b)
 {
