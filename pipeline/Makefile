@@ -126,7 +126,8 @@ samples:
 	  mkdir -p $(SUBJECTS) && $(RUN) $(BIN)/saddle-phantom --seed 1 $(SUBJECTS)/phantom && \
 	  cp data/subjects/phantom.json $(SUBJECTS)/phantom/subject.json && \
 	  if [ -d $(SHARED)/data/opensim-hand ]; then \
-	    $(RUN) scripts/real-subject $(BIN) $(SHARED)/data/opensim-hand $(SUBJECTS)/opensim-hand; \
+	    $(RUN) scripts/real-subject $(BIN) $(SHARED)/data/opensim-hand $(SUBJECTS)/opensim-hand && \
+	    cp data/subjects/opensim-hand.json $(SUBJECTS)/opensim-hand/subject.json; \
 	  fi; \
 	fi
 

@@ -48,6 +48,7 @@ static const param_def defs[] = {
     {"frames", "window", "frame", "--window", P_CHOICE, NULL, 0, 0, "on|off"},
     {"model", "gravity", "assemble", "--gravity", P_NUMBER, NULL, -1e6, 1e6, NULL},
     {"model", "mc1_attachment_shift", "assemble", "--mc1-attachment-shift", P_NUMBER_OR_CHOICE, NULL, -50, 50, "auto"},
+    {"model", "tz_attachment_shift", "assemble", "--tz-attachment-shift", P_NUMBER_OR_CHOICE, NULL, -50, 50, "apex"},
 };
 static const char *const bones[4] = {"tz", "mc1", "mc2", "mc3"};
 static const char *const top_keys[] = {"labels", "side", "surfaces", "frames", "pose", "model", "about", NULL};

@@ -66,6 +66,22 @@ sd_status assemble_read_frames(const char *path, xform frame[ASM_BONES], sd_erro
     return s;
 }
 
+sd_status assemble_read_tz_radius(const char *path, double *r, sd_error *err)
+{
+    json_t *root = NULL;
+    sd_status s = jsonio_read(path, &root, err);
+    if (s)
+        return s;
+    const json_t *v = json_object_get(json_object_get(root, "TZ"), "r");
+    if (!json_is_number(v) || !(json_number_value(v) > 0) || !isfinite(json_number_value(v)))
+        s = sd_fail(err, SD_EDATA, "%s: TZ: no positive radius \"r\" (the TZ attachment shift \"apex\" needs it)",
+                    path);
+    else
+        *r = json_number_value(v);
+    json_decref(root);
+    return s;
+}
+
 sd_status assemble_read_pose(const char *path, xform *pose, sd_error *err)
 {
     json_t *root;
@@ -294,6 +310,49 @@ static sd_status read_thesis_l0(const char *path, const ligament_row *lig, size_
     return s;
 }
 
+/* ------------------------------------------------ TZ attachment shift */
+
+/* literature.json's tz_joint_level_mm.value: the thesis's apex level, mm */
+static sd_status read_tz_level(const char *path, double *level, sd_error *err)
+{
+    json_error_t je;
+    json_t *root = json_load_file(path, 0, &je);
+    if (!root)
+        return sd_fail(err, SD_EDATA, "%s: not valid JSON (line %d: %s)", path, je.line, je.text);
+    const json_t *v = json_object_get(json_object_get(root, "tz_joint_level_mm"), "value");
+    sd_status s = SD_OK;
+    if (!json_is_number(v) || !(fabs(json_number_value(v)) <= 100))
+        s = sd_fail(err, SD_EDATA, "%s: tz_joint_level_mm.value must be a length in [-100, 100] mm", path);
+    else
+        *level = json_number_value(v);
+    json_decref(root);
+    return s;
+}
+
+static sd_status shift_tz_attachments(assemble_model *m, const assemble_inputs *in, const assemble_options *opt,
+                                      sd_error *err)
+{
+    m->tz_shift = opt->tz_shift;
+    m->tz_shift_apex = opt->tz_shift_apex;
+    m->tz_r = m->tz_level = NAN;
+    if (opt->tz_shift_apex) {
+        if (!in->literature)
+            return sd_fail(err, SD_EFAIL, "the TZ attachment shift \"apex\" needs the thesis's joint level "
+                                          "(literature.json)");
+        sd_status s = assemble_read_tz_radius(in->frames, &m->tz_r, err);
+        if (!s)
+            s = read_tz_level(in->literature, &m->tz_level, err);
+        if (s)
+            return s;
+        m->tz_shift = m->tz_r - m->tz_level;
+    }
+    for (size_t i = 0; i < m->n_lig; i++)
+        m->lig[i].prox[1] += m->tz_shift;
+    for (size_t i = 0; i < m->n_mus; i++)
+        m->mus[i].prox[1] += m->tz_shift;
+    return SD_OK;
+}
+
 static sd_status shift_mc1_attachments(assemble_model *m, const assemble_inputs *in, const assemble_options *opt,
                                        sd_error *err)
 {
@@ -344,6 +403,8 @@ sd_status assemble_build(const assemble_inputs *in, const assemble_options *opt,
                                   &m->cartilage[b], err);
     for (int b = 0; b < ASM_BONES && !s; b++)   /* x_B = F_B^-1 x_ref */
         s = assemble_read_surface(in->bone[b], xform_inverse(m->frame[b]), &m->bone[b], err);
+    if (!s)     /* the TZ shift first: the MC1 shift's fit uses the lengths */
+        s = shift_tz_attachments(m, in, opt, err);
     if (!s)
         s = shift_mc1_attachments(m, in, opt, err);
     if (!s)
@@ -647,6 +708,16 @@ json_t *assemble_snap_json(const assemble_model *m)
         json_array_append_new(a, e);
     }
     return a;
+}
+
+json_t *assemble_tz_shift_json(const assemble_model *m)
+{
+    json_t *o = json_object();
+    json_object_set_new(o, "mode", json_string(m->tz_shift_apex ? "apex" : "given"));
+    json_object_set_new(o, "shift_mm", json_real(m->tz_shift));
+    json_object_set_new(o, "tz_r_mm", isnan(m->tz_r) ? json_null() : json_real(m->tz_r));
+    json_object_set_new(o, "thesis_joint_level_mm", isnan(m->tz_level) ? json_null() : json_real(m->tz_level));
+    return o;
 }
 
 json_t *assemble_shift_json(const assemble_model *m)

@@ -25,6 +25,21 @@
  * squares. On the phantom (a whole MC1) the fit is -9.4 mm and takes the
  * lengths from 9.2 mm rms off the thesis's to 2.5 mm.
  *
+ * TZ attachment shift (option): SPEC §6.4 gives the proximal attachments
+ * in the thesis's TZ frame, whose origin is the centre of the convex
+ * circle, r below the articular apex (SPEC §4: the apex lies at y = r).
+ * The thesis's table puts the proximal points of 7 of its 11 muscle
+ * strings at y = 23.32 mm, where they pass the joint, and its TZ ligaments
+ * attach at the articular margin at y = 22.5-24.0 mm (eq. 3.61: on the
+ * bone): its apex lies near y = 23.32. On a subject whose r differs, the
+ * same numbers lie r - 23.32 off the joint (on the real-anatomy sample,
+ * r = 5.7 mm: 17.7 mm distal, inside MC1). Every proximal point (ligaments
+ * and muscles) can be moved along y_TZ by a length, given, or "apex": r of
+ * the TZ frame minus the thesis's level (data/literature.json
+ * tz_joint_level_mm), so that the points keep their place relative to the
+ * joint surface. It is applied before the MC1 shift, whose fit uses the
+ * lengths.
+ *
  * Each ligament attachment is located on the reference bones: proximal
  * points against the nearest of TZ, MC2, MC3 (all fixed, in the TZ frame),
  * distal points against MC1, and the gaps reported (a ligament attaches on
@@ -64,7 +79,7 @@ typedef struct {
     const char *bone[ASM_BONES];    /* reference bone surfaces, reference-image mm */
     const char *constants;          /* data/constants.json */
     const char *ligaments, *muscles;/* data/ligaments.csv, data/muscles.csv */
-    const char *literature;         /* data/literature.json (only for the shift "auto") */
+    const char *literature;         /* data/literature.json (only for the shifts "auto" and "apex") */
 } assemble_inputs;
 
 typedef struct {
@@ -73,6 +88,8 @@ typedef struct {
     double cartilage_thickness;     /* mm, each layer (the dilation of SPEC §3 step 7) [1.2] */
     double mc1_shift;               /* mm along y_MC1 added to every distal attachment [0: SPEC as is] */
     int mc1_shift_auto;             /* fit the shift to Table B.1 instead (see above) */
+    double tz_shift;                /* mm along y_TZ added to every proximal attachment [0: SPEC as is] */
+    int tz_shift_apex;              /* r - the thesis's joint level instead (see above) */
 } assemble_options;
 
 /* A ligament string against the bones: each end as given (after the MC1
@@ -114,6 +131,11 @@ typedef struct {
     int mc1_shift_auto;
     double l0_rms_before, l0_rms_after;
     size_t l0_compared;
+    /* the TZ attachment shift applied; for "apex", the TZ frame's r and
+     * the thesis's joint level it came from (NAN otherwise) */
+    double tz_shift;
+    int tz_shift_apex;
+    double tz_r, tz_level;
 } assemble_model;
 
 /* MC1 as a homogeneous cylinder of density rho (kg/m^3), diameter d and
@@ -124,6 +146,10 @@ void assemble_cylinder(double rho, double d, double h, double *mass, vec3 *inert
 /* The "matrix" of the bones TZ, MC1, MC2, MC3 of a saddle-frame file;
  * SD_EDATA naming the file and the bone when missing or not rigid. */
 sd_status assemble_read_frames(const char *path, xform frame[ASM_BONES], sd_error *err);
+
+/* The TZ frame's convex radius r ("TZ": {"r"}) of a saddle-frame file;
+ * SD_EDATA when missing or not a positive length. */
+sd_status assemble_read_tz_radius(const char *path, double *r, sd_error *err);
 
 /* The "matrix" of a saddle-pose file (x_ref = M x_detail), rigid. */
 sd_status assemble_read_pose(const char *path, xform *pose, sd_error *err);
@@ -178,5 +204,7 @@ size_t assemble_attachment_gaps(const assemble_model *m, double limit, double *g
 
 /* The shift applied and the lengths against Table B.1, for the report. */
 json_t *assemble_shift_json(const assemble_model *m);
+/* The TZ attachment shift applied, for the report. */
+json_t *assemble_tz_shift_json(const assemble_model *m);
 
 #endif

@@ -59,7 +59,13 @@ static void usage(void)
            "                       at the reference pose nearest the thesis's (Table B.1, literature\n"
            "                       ligament_l0_mm): SPEC §6.4's points are in the thesis's MC1 frame,\n"
            "                       centred on the part of MC1 its image held [0]\n"
-           "  --literature FILE    the thesis's ligament lengths [DIR/literature.json]\n"
+           "  --tz-attachment-shift MM|apex\n"
+           "                       move every proximal attachment (ligaments and muscles, TZ frame)\n"
+           "                       by MM along y_TZ, or by r - 23.32 mm (\"apex\": r of the TZ frame\n"
+           "                       minus the thesis's joint level, literature tz_joint_level_mm), so\n"
+           "                       that SPEC §6.4's points keep their place relative to the joint\n"
+           "                       surface, which lies at y = r; applied before the MC1 shift [0]\n"
+           "  --literature FILE    the thesis's ligament lengths and joint level [DIR/literature.json]\n"
            "  --subject ID         subject name in the model [the name of the folder of --frames]\n"
            "  --snap               move each ligament attachment to the nearest point of the reference\n"
            "                       bones (proximal: nearest of TZ, MC2, MC3; distal: MC1) and report\n"
@@ -124,6 +130,10 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
         json_object_set_new(rp, "mc1_attachment_shift", json_string("auto"));
     else
         json_object_set_new(rp, "mc1_attachment_shift", json_real(opt->mc1_shift));
+    if (opt->tz_shift_apex)
+        json_object_set_new(rp, "tz_attachment_shift", json_string("apex"));
+    else
+        json_object_set_new(rp, "tz_attachment_shift", json_real(opt->tz_shift));
     json_t *cp = contact_params_json(&m->contact);
     json_object_set_new(rp, "contact", cp);
     json_object_set_new(rs, "model", json_string(out_path));
@@ -153,6 +163,7 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
     json_object_set_new(rs, "reference_contact", rc);
     json_object_set_new(rs, "ligaments", json_integer((json_int_t)m->n_lig));
     json_object_set_new(rs, "muscles", json_integer((json_int_t)m->n_mus));
+    json_object_set_new(rs, "tz_attachment_shift", assemble_tz_shift_json(m));
     json_object_set_new(rs, "mc1_attachment_shift", assemble_shift_json(m));
     /* where the ligaments' ends are against the bones; with --snap, where they went */
     json_object_set_new(rs, m->snapped ? "snap" : "attachment_gaps", assemble_snap_json(m));
@@ -163,7 +174,7 @@ static json_t *report_of(const assemble_inputs *in, const assemble_model *m, con
 int main(int argc, char **argv)
 {
     enum { O_FRAMES = 1, O_POSE_TZ, O_POSE_MC1, O_TZ_CART, O_MC1_CART, O_BONES, O_DATA, O_CONSTANTS, O_GRAVITY, O_THICKNESS,
-           O_SHIFT, O_LITERATURE, O_SUBJECT, O_SNAP, O_REPORT, O_HELP };
+           O_SHIFT, O_TZ_SHIFT, O_LITERATURE, O_SUBJECT, O_SNAP, O_REPORT, O_HELP };
     static const struct option opts[] = {{"frames", required_argument, 0, O_FRAMES},
                                          {"pose-tz", required_argument, 0, O_POSE_TZ},
                                          {"pose-mc1", required_argument, 0, O_POSE_MC1},
@@ -174,6 +185,7 @@ int main(int argc, char **argv)
                                          {"constants", required_argument, 0, O_CONSTANTS},
                                          {"gravity", required_argument, 0, O_GRAVITY},
                                          {"mc1-attachment-shift", required_argument, 0, O_SHIFT},
+                                         {"tz-attachment-shift", required_argument, 0, O_TZ_SHIFT},
                                          {"literature", required_argument, 0, O_LITERATURE},
                                          {"cartilage-thickness", required_argument, 0, O_THICKNESS},
                                          {"subject", required_argument, 0, O_SUBJECT},
@@ -183,7 +195,7 @@ int main(int argc, char **argv)
                                          {0, 0, 0, 0}};
     assemble_inputs in;
     memset(&in, 0, sizeof in);
-    assemble_options opt = {NAN, 0, 1.2, 0, 0};
+    assemble_options opt = {NAN, 0, 1.2, 0, 0, 0, 0};
     const char *bones_dir = NULL, *data_dir = NULL, *subject = NULL, *report_path = NULL, *literature = NULL;
     opterr = 0;
     int c;
@@ -239,6 +251,17 @@ int main(int argc, char **argv)
                                  optarg);
             } else {
                 opt.mc1_shift_auto = 0;
+            }
+            break;
+        case O_TZ_SHIFT:
+            if (strcmp(optarg, "apex") == 0) {
+                opt.tz_shift_apex = 1;
+                opt.tz_shift = 0;
+            } else if (cli_double(optarg, &opt.tz_shift) || !(fabs(opt.tz_shift) <= 50)) {
+                return cli_usage(VERB, "--tz-attachment-shift: expected apex or a length in [-50, 50] mm, got \"%s\"",
+                                 optarg);
+            } else {
+                opt.tz_shift_apex = 0;
             }
             break;
         case O_LITERATURE:
@@ -320,8 +343,9 @@ int main(int argc, char **argv)
             static const char *const bone[ASM_BONES] = {"TZ", "MC1", "MC2", "MC3"};
             snprintf(w, sizeof w,
                      "%zu ligament attachments lie more than %g mm from their bones (worst: %s %s, %.1f mm from %s): "
-                     "the attachment table is in the thesis's frames and does not fit these bones; --snap moves "
-                     "them onto the bones, or give attachments for this subject",
+                     "the attachment table is in the thesis's frames and does not fit these bones; "
+                     "--tz-attachment-shift apex and --mc1-attachment-shift auto move it to this joint, --snap "
+                     "moves the points onto the bones, or give attachments for this subject",
                      n, ASM_ATTACHMENT_GAP_WARN, m.lig[gi].name, ge ? "distal" : "proximal", gap,
                      bone[ge ? ASM_MC1 : m.snap[gi].prox_bone]);
             fprintf(stderr, "saddle-%s: %s: warning: %s\n", VERB, out_path, w);

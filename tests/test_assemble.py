@@ -30,6 +30,11 @@ the surfaces it names, checked against the phantom's truth.
   and muscles) along y_MC1; "auto" equals scipy's least-squares fit of the
   ligament lengths at the reference pose to Table B.1 (data/literature.json);
   without those lengths it is an error naming the file.
+- --tz-attachment-shift: a given shift moves every proximal point
+  (ligaments and muscles) along y_TZ; "apex" by r of the frames file minus
+  the thesis's joint level (literature tz_joint_level_mm = 23.32), before
+  the MC1 fit (which then matches scipy's fit on the moved points); without
+  the level or r it is an error naming the file.
 - Determinism; bad inputs (a non-rigid frame or pose, a mesh without faces
   or 1 m across, a missing key) exit 3 with one line naming the file and
   leave no model.json; usage errors exit 2.
@@ -474,16 +479,34 @@ def check_bad(inputs):
     check(r.returncode == 0 and "--gravity G" in r.stdout and "[" in r.stdout, "--help: exit 0, defaults shown")
 
 
+def table(rows, key):
+    """The proximal or distal points of a CSV table, n x 3."""
+    return np.array([[float(r["%s_%s_mm" % (key, a)]) for a in "xyz"] for r in rows])
+
+
+def fit_mc1_shift(prox, dist, P, names):
+    """scipy's least-squares shift along y_MC1 of the ligament lengths at
+    the reference pose P to Table B.1: (shift, rms at it, rms at 0)."""
+    from scipy.optimize import minimize_scalar
+    l0 = load(os.path.join(DATA, "literature.json"))["ligament_l0_mm"]["values"]
+    ref = np.array([l0[n] for n in names])
+
+    def rms(y):
+        d = dist + [0, y, 0]
+        return float(np.sqrt(np.mean((np.linalg.norm(prox - apply(P, d), axis=1) - ref) ** 2)))
+    grid = np.arange(-40, 40.001, 0.1)
+    y0 = grid[int(np.argmin([rms(y) for y in grid]))]
+    fit = minimize_scalar(rms, bracket=(y0 - 0.1, y0, y0 + 0.1), tol=1e-12)
+    return fit.x, fit.fun, rms(0)
+
+
 def check_shift(inputs):
     """--mc1-attachment-shift: every distal point (ligaments and muscles)
     moved along y_MC1; "auto" against an independent fit of the ligament
     lengths at the reference pose to the thesis's Table B.1."""
-    from scipy.optimize import minimize_scalar
     _, model, report = assemble(inputs, os.path.join(TMP, "shift-given"), "--mc1-attachment-shift", "-3.25")
     m, rep = load(model), load(report)
     lig, mus = read_csv(os.path.join(DATA, "ligaments.csv")), read_csv(os.path.join(DATA, "muscles.csv"))
-    def table(rows, key):
-        return np.array([[float(r["%s_%s_mm" % (key, a)]) for a in "xyz"] for r in rows])
     want_l, want_m = table(lig, "dist"), table(mus, "dist")
     got_l = np.array([x["dist"] for x in m["ligaments"]["strings"]])
     got_m = np.array([x["dist"] for x in m["muscles"]["strings"]])
@@ -499,23 +522,14 @@ def check_shift(inputs):
 
     _, model, report = assemble(inputs, os.path.join(TMP, "shift-auto"), "--mc1-attachment-shift", "auto")
     m, sh = load(model), load(report)["summary"]["mc1_attachment_shift"]
-    l0 = load(os.path.join(DATA, "literature.json"))["ligament_l0_mm"]["values"]
-    P = np.asarray(m["reference_pose"])
     prox, dist = table(lig, "prox"), table(lig, "dist")
-    ref = np.array([l0[r["name"]] for r in lig])
-
-    def rms(y):
-        d = dist + [0, y, 0]
-        return float(np.sqrt(np.mean((np.linalg.norm(prox - apply(P, d), axis=1) - ref) ** 2)))
-    grid = np.arange(-40, 40.001, 0.1)
-    y0 = grid[int(np.argmin([rms(y) for y in grid]))]
-    fit = minimize_scalar(rms, bracket=(y0 - 0.1, y0, y0 + 0.1), tol=1e-12)
+    fx, ffun, f0 = fit_mc1_shift(prox, dist, np.asarray(m["reference_pose"]), [r["name"] for r in lig])
     got = np.array([x["dist"] for x in m["ligaments"]["strings"]])[:, 1] - dist[:, 1]
-    check(abs(sh["shift_mm"] - fit.x) < 1e-5 and np.abs(got - sh["shift_mm"]).max() < 1e-12
-          and abs(sh["l0_rms_vs_thesis_after_mm"] - fit.fun) < 1e-9 and abs(sh["l0_rms_vs_thesis_before_mm"] - rms(0)) < 1e-9
+    check(abs(sh["shift_mm"] - fx) < 1e-5 and np.abs(got - sh["shift_mm"]).max() < 1e-12
+          and abs(sh["l0_rms_vs_thesis_after_mm"] - ffun) < 1e-9 and abs(sh["l0_rms_vs_thesis_before_mm"] - f0) < 1e-9
           and sh["mode"] == "auto",
           "auto: shift %.4f mm = scipy's least-squares fit %.4f; ligament lengths vs Table B.1 %.2f -> %.2f mm rms"
-          % (sh["shift_mm"], fit.x, sh["l0_rms_vs_thesis_before_mm"], sh["l0_rms_vs_thesis_after_mm"]))
+          % (sh["shift_mm"], fx, sh["l0_rms_vs_thesis_before_mm"], sh["l0_rms_vs_thesis_after_mm"]))
     check(sh["l0_rms_vs_thesis_after_mm"] < 0.5 * sh["l0_rms_vs_thesis_before_mm"] and -12 < sh["shift_mm"] < -7,
           "phantom (a whole MC1): the fit moves the attachments 7-12 mm towards the joint and halves the misfit")
 
@@ -530,6 +544,73 @@ def check_shift(inputs):
     for bad in ("sideways", "60", "nan"):
         r = st.run("assemble", "--mc1-attachment-shift", bad, "x.json")
         check(r.returncode == 2 and "--mc1-attachment-shift" in r.stderr, "--mc1-attachment-shift %s: exit 2" % bad)
+
+
+def check_tz_shift(inputs):
+    """--tz-attachment-shift: every proximal point (ligaments and muscles)
+    moved along y_TZ, by a given length or by r - 23.32 mm ("apex"), before
+    the MC1 fit."""
+    lig, mus = read_csv(os.path.join(DATA, "ligaments.csv")), read_csv(os.path.join(DATA, "muscles.csv"))
+
+    def moved(model, dy):
+        """largest error of the proximal points against the table's moved by
+        dy, and of the distal points against the table's"""
+        m = load(model)
+        e = 0.0
+        for rows, key in ((lig, "ligaments"), (mus, "muscles")):
+            got = m[key]["strings"]
+            want = table(rows, "prox") + [0, dy, 0]
+            e = max(e, np.abs(np.array([x["prox"] for x in got]) - want).max(),
+                    np.abs(np.array([x["dist"] for x in got]) - table(rows, "dist")).max())
+        return e
+
+    _, model, report = assemble(inputs, os.path.join(TMP, "tz-given"), "--tz-attachment-shift", "2.5")
+    rep = load(report)
+    sh = rep["summary"]["tz_attachment_shift"]
+    check(moved(model, 2.5) < 1e-12 and sh["mode"] == "given" and sh["shift_mm"] == 2.5 and sh["tz_r_mm"] is None
+          and rep["parameters"]["tz_attachment_shift"] == 2.5,
+          "--tz-attachment-shift 2.5: every proximal point (ligaments and muscles) 2.5 mm up y_TZ, distal "
+          "points unchanged; the report says so")
+
+    r_tz = load(inputs["frames"])["TZ"]["r"]
+    level = load(os.path.join(DATA, "literature.json"))["tz_joint_level_mm"]["value"]
+    _, model, report = assemble(inputs, os.path.join(TMP, "tz-apex"), "--tz-attachment-shift", "apex",
+                                "--mc1-attachment-shift", "auto")
+    m, rep = load(model), load(report)
+    sh, msh = rep["summary"]["tz_attachment_shift"], rep["summary"]["mc1_attachment_shift"]
+    dy = r_tz - 23.32
+    got_prox = np.array([x["prox"] for x in m["ligaments"]["strings"]])
+    check(level == 23.32 and abs(sh["shift_mm"] - dy) < 1e-12 and sh["mode"] == "apex" and sh["tz_r_mm"] == r_tz
+          and sh["thesis_joint_level_mm"] == 23.32 and np.abs(got_prox - table(lig, "prox") - [0, dy, 0]).max() < 1e-12,
+          "apex: every proximal point moved by r - 23.32 = %.4f mm (r = %.4f mm of the frames file)" % (dy, r_tz))
+    check(-3.6 < dy < -3.0, "phantom (rho = 20 mm): apex moves the proximal points 3.0-3.6 mm proximally (%.3f)" % dy)
+    fx, ffun, _ = fit_mc1_shift(table(lig, "prox") + [0, dy, 0], table(lig, "dist"), np.asarray(m["reference_pose"]),
+                                [x["name"] for x in lig])
+    check(abs(msh["shift_mm"] - fx) < 1e-5 and abs(msh["l0_rms_vs_thesis_after_mm"] - ffun) < 1e-9,
+          "apex with the MC1 shift auto: the MC1 fit is made on the moved proximal points (%.4f = scipy %.4f mm)"
+          % (msh["shift_mm"], fx))
+
+    d = os.path.join(TMP, "tz-bad")
+    os.makedirs(d, exist_ok=True)
+    lit = load(os.path.join(DATA, "literature.json"))
+    del lit["tz_joint_level_mm"]
+    dump(lit, os.path.join(d, "literature.json"))
+    r, model, _ = assemble(inputs, os.path.join(d, "out"), "--tz-attachment-shift", "apex", "--literature",
+                           os.path.join(d, "literature.json"), expect=None)
+    check(r.returncode == 3 and r.stderr.count("\n") == 1 and os.path.join(d, "literature.json") in r.stderr
+          and "tz_joint_level_mm" in r.stderr and not os.path.exists(model),
+          "apex without the thesis's joint level: exit 3 naming the file, no model (%s)" % r.stderr.strip())
+    fr = load(inputs["frames"])
+    del fr["TZ"]["r"]
+    dump(fr, os.path.join(d, "frames.json"))
+    r, model, _ = assemble(dict(inputs, frames=os.path.join(d, "frames.json")), os.path.join(d, "out2"),
+                           "--tz-attachment-shift", "apex", expect=None)
+    check(r.returncode == 3 and os.path.join(d, "frames.json") in r.stderr and "\"r\"" in r.stderr
+          and not os.path.exists(model), "apex with a frames file without the TZ's r: exit 3 naming the file (%s)"
+          % r.stderr.strip())
+    for bad in ("sideways", "60", "nan"):
+        r = st.run("assemble", "--tz-attachment-shift", bad, "x.json")
+        check(r.returncode == 2 and "--tz-attachment-shift" in r.stderr, "--tz-attachment-shift %s: exit 2" % bad)
 
 
 def check_warnings(inputs, truth):
@@ -569,6 +650,9 @@ def main():
     check(sh["mode"] == "given" and sh["shift_mm"] == 0 and
           [x["dist"] for x in load(model)["ligaments"]["strings"]][3] == [-1.7527, -0.7728, 9.4222],
           "default: SPEC's attachments as they are (shift 0)")
+    check(rep["summary"]["tz_attachment_shift"]["shift_mm"] == 0 and
+          [x["prox"] for x in load(model)["ligaments"]["strings"]][3] == [-3.4871, 21.5372, 6.6001],
+          "default: no TZ attachment shift either")
     check(deg < 1.5 and mm < 1.0, "reference pose %.3f deg, %.3f mm from truth's F_TZ^-1 F_MC1 (the frames' own "
           "errors; within 1.5 deg, 1 mm)" % (deg, mm))
     check_contact(rep, "pipeline")
@@ -606,6 +690,7 @@ def main():
 
     check_snap(inputs)
     check_shift(inputs)
+    check_tz_shift(inputs)
     check_warnings(inputs, truth)
     check_bad(inputs)
 

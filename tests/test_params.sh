@@ -26,11 +26,18 @@ for v in '"auto"' -9.5; do
     "$bin/saddle-params" "$tmp/m.json" "$tmp/m"
     ok "model.mc1_attachment_shift $v reaches saddle-assemble" 'grep -q -- "--mc1-attachment-shift ${v//\"/}" $tmp/m/assemble.args'
 done
-ok "the sample phantom's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/phantom.json" "$tmp/ph" && grep -q -- "--mc1-attachment-shift auto" $tmp/ph/assemble.args'
+for v in '"apex"' 3.25; do
+    echo "{\"model\": {\"tz_attachment_shift\": $v}}" > "$tmp/m.json"
+    "$bin/saddle-params" "$tmp/m.json" "$tmp/m"
+    ok "model.tz_attachment_shift $v reaches saddle-assemble" 'grep -q -- "--tz-attachment-shift ${v//\"/}" $tmp/m/assemble.args'
+done
+ok "the sample phantom's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/phantom.json" "$tmp/ph" && grep -q -- "--mc1-attachment-shift auto" $tmp/ph/assemble.args && grep -q -- "--tz-attachment-shift apex" $tmp/ph/assemble.args'
+ok "the real-anatomy sample's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/opensim-hand.json" "$tmp/oh" && grep -q -- "--mc1-attachment-shift auto" $tmp/oh/assemble.args && grep -q -- "--tz-attachment-shift apex" $tmp/oh/assemble.args'
 
 for bad in '{"surface": {}}' '{"surfaces": {"crop_distance": "4"}}' '{"surfaces": {"reference_box": 2.5}}' \
            '{"side": "up"}' '{"labels": {"mc4": 5}}' '{"surfaces": {"crop_box": [1, 2]}}' '[1]' '{' \
-           '{"model": {"mc1_attachment_shift": "up"}}' '{"model": {"mc1_attachment_shift": 51}}'; do
+           '{"model": {"mc1_attachment_shift": "up"}}' '{"model": {"mc1_attachment_shift": 51}}' \
+           '{"model": {"tz_attachment_shift": "auto"}}' '{"model": {"tz_attachment_shift": -60}}'; do
     echo "$bad" > "$tmp/bad.json"
     "$bin/saddle-params" "$tmp/bad.json" "$tmp/q" 2> "$tmp/err"
     rc=$?

@@ -30,7 +30,10 @@ truths computed here, independently of the C code:
   output;
 - SPEC §6.4's attachments on the phantom's whole MC1: flexion tips MC1 out
   of the joint (caught, t ~ 0.15 s); with saddle-assemble
-  --mc1-attachment-shift auto (the sample subject's setting) it runs on.
+  --mc1-attachment-shift auto it runs on; with the sample subject's settings
+  (--tz-attachment-shift apex as well) the whole flexion comes to rest at
+  20-35 deg (thesis 26.36) with no fast turn, where the MC1 shift alone
+  swings MC1 through the joint.
 """
 import csv
 import json
@@ -471,6 +474,7 @@ def main():
             check_collapse(T, eq_args, model_path, rest)
     if eq:
         check_attachment_shift(model_path, eq, flexion)
+        check_sample_settings(model_path, flexion)
     return summary("test_simulate")
 
 
@@ -495,6 +499,58 @@ def check_collapse(T, eq_args, model_path, rest):
     check(p.returncode == 0 and r["complete"] and not r["problems"], "just below it: the run completes")
 
 
+def assemble_variant(model_path, name, *opts):
+    """The pipeline's phantom model assembled again with opts, and its
+    static equilibrium: (model, equilibrium), None for what failed."""
+    o = os.path.dirname(os.path.dirname(model_path))
+    d = path(name)
+    os.makedirs(d, exist_ok=True)
+    sm, seq = os.path.join(d, "model.json"), os.path.join(d, "equilibrium.json")
+    p = st.run("assemble", "--frames", os.path.join(o, "frames.json"), "--pose-tz", os.path.join(o, "poses", "tz.json"),
+               "--pose-mc1", os.path.join(o, "poses", "mc1.json"),
+               "--tz-cartilage", os.path.join(o, "surfaces", "detail", "tz-cartilage.ply"),
+               "--mc1-cartilage", os.path.join(o, "surfaces", "detail", "mc1-cartilage.ply"),
+               "--bones", os.path.join(o, "surfaces", "reference"), *opts, "--report", os.path.join(d, "report.json"),
+               sm)
+    check(p.returncode == 0, "assemble %s: exit 0 (%s)" % (" ".join(opts), p.stderr.strip()))
+    if p.returncode:
+        return None, None
+    p = st.run("equilibrium", sm, seq)
+    check(p.returncode == 0, "%s: a static equilibrium (%s)" % (" ".join(opts), p.stderr.strip()))
+    return sm, (seq if p.returncode == 0 else None)
+
+
+def check_sample_settings(model_path, flexion):
+    """The sample phantom's settings (data/subjects/phantom.json: the TZ
+    shift apex, then the MC1 shift auto): the whole flexion (0.5 s) runs
+    in the joint and MC1 comes to rest near the thesis's full flexion
+    (Table 4.5: 26.36 deg) without a fast turn; with the MC1 shift alone
+    MC1 swings through the joint at tens of rad/s."""
+    want = load(os.path.join(SRC, "data", "subjects", "phantom.json"))["model"]
+    check(want == {"tz_attachment_shift": "apex", "mc1_attachment_shift": "auto"},
+          "the sample phantom's settings: TZ shift apex, MC1 shift auto")
+    runs = {}
+    for name, opts in (("apex", ("--tz-attachment-shift", "apex", "--mc1-attachment-shift", "auto")),
+                       ("shifted", ("--mc1-attachment-shift", "auto"))):
+        sm, seq = assemble_variant(model_path, name, *opts)
+        if not seq:
+            return
+        simulate("--report", path(name + "-full.json"), "--equilibrium", seq, sm, flexion, path(name + "-full.csv"))
+        runs[name] = load(path(name + "-full.json")), Table(path(name + "-full.csv"))
+    (r, T), (r0, _) = runs["apex"], runs["shifted"]
+    g = T.a[:, T.c["flexion_deg"]]
+    late = g[T.a[:, 0] >= 0.42]
+    check(r["complete"] and r["physiological"] and r["solver"]["max_penetration_mm"] < 2.0 and
+          20 < r["final_deg"]["flexion"] < 35 and r["peaks"]["angular_speed_rad_s"] < 20 and
+          late.max() - late.min() < 0.5,
+          "sample settings: the whole flexion in the joint (deepest penetration %.2f mm), MC1 at rest at %.2f deg "
+          "flexion (thesis 26.36; %.3f deg of change after 0.42 s), fastest turn %.1f rad/s"
+          % (r["solver"]["max_penetration_mm"], r["final_deg"]["flexion"], late.max() - late.min(),
+             r["peaks"]["angular_speed_rad_s"]))
+    check(r0["peaks"]["angular_speed_rad_s"] > 3 * r["peaks"]["angular_speed_rad_s"],
+          "the MC1 shift alone: MC1 swings through the joint at %.1f rad/s" % r0["peaks"]["angular_speed_rad_s"])
+
+
 def check_attachment_shift(model_path, eq, flexion):
     """The phantom's whole MC1 puts SPEC §6.4's distal attachments mid-shaft:
     under the flexors MC1 tips out of the joint (t ~ 0.15 s). With the
@@ -506,22 +562,8 @@ def check_attachment_shift(model_path, eq, flexion):
     check(p.returncode == 1 and not r["complete"] and "left the joint" in r["problems"][0] and 0.13 < r["sim_s"] < 0.2,
           "SPEC's attachments on the whole phantom MC1: flexion tips MC1 out of the joint at t = %.3f s (%s)"
           % (r["sim_s"], r["problems"][0] if r["problems"] else ""))
-    o = os.path.dirname(os.path.dirname(model_path))
-    d = path("shifted")
-    os.makedirs(d, exist_ok=True)
-    sm, seq = os.path.join(d, "model.json"), os.path.join(d, "equilibrium.json")
-    p = st.run("assemble", "--frames", os.path.join(o, "frames.json"), "--pose-tz", os.path.join(o, "poses", "tz.json"),
-               "--pose-mc1", os.path.join(o, "poses", "mc1.json"),
-               "--tz-cartilage", os.path.join(o, "surfaces", "detail", "tz-cartilage.ply"),
-               "--mc1-cartilage", os.path.join(o, "surfaces", "detail", "mc1-cartilage.ply"),
-               "--bones", os.path.join(o, "surfaces", "reference"), "--mc1-attachment-shift", "auto",
-               "--report", os.path.join(d, "report.json"), sm)
-    check(p.returncode == 0, "assemble --mc1-attachment-shift auto: exit 0 (%s)" % p.stderr.strip())
-    if p.returncode:
-        return
-    p = st.run("equilibrium", sm, seq)
-    check(p.returncode == 0, "shifted attachments: a static equilibrium (%s)" % p.stderr.strip())
-    if p.returncode:
+    sm, seq = assemble_variant(model_path, "shifted", "--mc1-attachment-shift", "auto")
+    if not seq:
         return
     p = simulate("--duration", "0.3", "--report", path("shifted.json"), "--equilibrium", seq, sm, flexion,
                  path("shifted.csv"))
