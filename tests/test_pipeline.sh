@@ -117,6 +117,15 @@ make --no-print-directory -C "$src" -f pipeline/Makefile BIN="$bin" SUBJECTS="$t
 ok "samples: the phantom is made with data/subjects/phantom.json as its subject.json" \
    '[ -s $tmp/empty/phantom/truth.json ] && cmp -s $src/data/subjects/phantom.json $tmp/empty/phantom/subject.json'
 ok "samples: no real-anatomy subject without ../shared" '[ ! -e $tmp/empty/opensim-hand ]'
+shared=${SADDLE_SHARED:-$src/../shared}
+if [ -d "$shared/data/opensim-hand" ]; then
+    make --no-print-directory -C "$src" -f pipeline/Makefile BIN="$bin" SUBJECTS="$tmp/empty2" OUT="$tmp/out-samples2" \
+        SHARED="$shared" samples > "$tmp/log8" 2>&1
+    ok "samples: the real-anatomy subject is made with data/subjects/opensim-hand.json as its subject.json" \
+       '[ -s $tmp/empty2/opensim-hand/truth.json ] && cmp -s $src/data/subjects/opensim-hand.json $tmp/empty2/opensim-hand/subject.json'
+else
+    echo "skip: ../shared/data/opensim-hand is absent (the real-anatomy sample)"
+fi
 
 echo "$pass passed, $fail failed"
 [ $fail -eq 0 ]
