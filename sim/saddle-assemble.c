@@ -82,6 +82,15 @@ static void usage(void)
            "rigid, a mesh without faces or over 1 m across, a missing entry), 1 other failure.\n");
 }
 
+/* An attachment shift's argument: the word (*word = 1, *mm = 0) or a
+ * length within 50 mm; nonzero if it is neither. */
+static int shift_arg(const char *arg, const char *word, double *mm, int *is_word)
+{
+    *is_word = strcmp(arg, word) == 0;
+    *mm = 0;
+    return !*is_word && (cli_double(arg, mm) || !(fabs(*mm) <= 50));
+}
+
 /* The folder name holding path ("out/ph/frames.json" -> "ph"). */
 static void folder_name(const char *path, char *out, size_t size)
 {
@@ -243,26 +252,14 @@ int main(int argc, char **argv)
             opt.snap = 1;
             break;
         case O_SHIFT:
-            if (strcmp(optarg, "auto") == 0) {
-                opt.mc1_shift_auto = 1;
-                opt.mc1_shift = 0;
-            } else if (cli_double(optarg, &opt.mc1_shift) || !(fabs(opt.mc1_shift) <= 50)) {
+            if (shift_arg(optarg, "auto", &opt.mc1_shift, &opt.mc1_shift_auto))
                 return cli_usage(VERB, "--mc1-attachment-shift: expected auto or a length in [-50, 50] mm, got \"%s\"",
                                  optarg);
-            } else {
-                opt.mc1_shift_auto = 0;
-            }
             break;
         case O_TZ_SHIFT:
-            if (strcmp(optarg, "apex") == 0) {
-                opt.tz_shift_apex = 1;
-                opt.tz_shift = 0;
-            } else if (cli_double(optarg, &opt.tz_shift) || !(fabs(opt.tz_shift) <= 50)) {
+            if (shift_arg(optarg, "apex", &opt.tz_shift, &opt.tz_shift_apex))
                 return cli_usage(VERB, "--tz-attachment-shift: expected apex or a length in [-50, 50] mm, got \"%s\"",
                                  optarg);
-            } else {
-                opt.tz_shift_apex = 0;
-            }
             break;
         case O_LITERATURE:
             literature = optarg;
