@@ -19,7 +19,8 @@
  * flexion + (Table 4.4). So the thesis's (Simpack's) angles were those of
  * the coordinate transformation; for small angles the two readings differ
  * only in sign, and with this one the sample subjects' single-muscle signs
- * agree with Table 4.4 in 21 and 18 of 24 (4 and 7 the other way).
+ * agree with Table 4.4 in 19 and 17 of 24 (with their attachment shifts;
+ * 4 and 7 the other way, before those).
  *
  * Physiology checks at every output time, each reported once with its
  * time: a non-finite state; penetration beyond the cartilage (max
