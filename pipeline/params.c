@@ -21,7 +21,10 @@ typedef struct {
     const char *choices;        /* "a|b" for P_CHOICE and P_NUMBER_OR_CHOICE; count for P_NUMBERS ("6") */
 } param_def;
 
-/* Defaults are SPEC §3's. Bones' labels and the side are handled apart. */
+/* Defaults are SPEC §3's; the model's attachment shifts default to
+ * carrying SPEC §6.4's table to the subject's bones (apex, auto: see
+ * saddle-assemble --help; 0 and 0 use it as printed). Bones' labels and
+ * the side are handled apart. */
 static const param_def defs[] = {
     {"surfaces", "reference_box", "smooth-reference", "--box", P_INT, "7", 1, 39, NULL},
     {"surfaces", "detail_box", "smooth-detail", "--box", P_INT, "3", 1, 39, NULL},
@@ -47,8 +50,8 @@ static const param_def defs[] = {
     {"frames", "terms", "frame", "--terms", P_CHOICE, NULL, 0, 0, "quadric|quartic"},
     {"frames", "window", "frame", "--window", P_CHOICE, NULL, 0, 0, "on|off"},
     {"model", "gravity", "assemble", "--gravity", P_NUMBER, NULL, -1e6, 1e6, NULL},
-    {"model", "mc1_attachment_shift", "assemble", "--mc1-attachment-shift", P_NUMBER_OR_CHOICE, NULL, -50, 50, "auto"},
-    {"model", "tz_attachment_shift", "assemble", "--tz-attachment-shift", P_NUMBER_OR_CHOICE, NULL, -50, 50, "apex"},
+    {"model", "mc1_attachment_shift", "assemble", "--mc1-attachment-shift", P_NUMBER_OR_CHOICE, "auto", -50, 50, "auto"},
+    {"model", "tz_attachment_shift", "assemble", "--tz-attachment-shift", P_NUMBER_OR_CHOICE, "apex", -50, 50, "apex"},
 };
 static const char *const bones[4] = {"tz", "mc1", "mc2", "mc3"};
 static const char *const top_keys[] = {"labels", "side", "surfaces", "frames", "pose", "model", "about", NULL};

@@ -345,6 +345,10 @@ static sd_status shift_tz_attachments(assemble_model *m, const assemble_inputs *
         if (s)
             return s;
         m->tz_shift = m->tz_r - m->tz_level;
+        if (!(fabs(m->tz_shift) <= 50))
+            return sd_fail(err, SD_EDATA, "%s: the TZ attachment shift \"apex\" would move the attachments by %.4g mm "
+                                          "(r = %.4g mm against the thesis's %.4g): more than 50 mm; give a shift in mm",
+                           in->frames, m->tz_shift, m->tz_r, m->tz_level);
     }
     for (size_t i = 0; i < m->n_lig; i++)
         m->lig[i].prox[1] += m->tz_shift;

@@ -338,13 +338,14 @@ int main(int argc, char **argv)
         size_t n = assemble_attachment_gaps(&m, ASM_ATTACHMENT_GAP_WARN, &gap, &gi, &ge);
         if (!m.snapped && n > 0) {
             static const char *const bone[ASM_BONES] = {"TZ", "MC1", "MC2", "MC3"};
+            int carried = m.tz_shift_apex && m.mc1_shift_auto;
             snprintf(w, sizeof w,
                      "%zu ligament attachments lie more than %g mm from their bones (worst: %s %s, %.1f mm from %s): "
-                     "the attachment table is in the thesis's frames and does not fit these bones; "
-                     "--tz-attachment-shift apex and --mc1-attachment-shift auto move it to this joint, --snap "
+                     "the attachment table is in the thesis's frames and does not fit these bones%s; %s--snap "
                      "moves the points onto the bones, or give attachments for this subject",
                      n, ASM_ATTACHMENT_GAP_WARN, m.lig[gi].name, ge ? "distal" : "proximal", gap,
-                     bone[ge ? ASM_MC1 : m.snap[gi].prox_bone]);
+                     bone[ge ? ASM_MC1 : m.snap[gi].prox_bone], carried ? " even carried to this joint" : "",
+                     carried ? "" : "--tz-attachment-shift apex and --mc1-attachment-shift auto carry it to this joint, ");
             fprintf(stderr, "saddle-%s: %s: warning: %s\n", VERB, out_path, w);
             json_array_append_new(warnings, json_string(w));
         }

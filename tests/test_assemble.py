@@ -608,6 +608,13 @@ def check_tz_shift(inputs):
     check(r.returncode == 3 and os.path.join(d, "frames.json") in r.stderr and "\"r\"" in r.stderr
           and not os.path.exists(model), "apex with a frames file without the TZ's r: exit 3 naming the file (%s)"
           % r.stderr.strip())
+    fr["TZ"]["r"] = 80.0
+    dump(fr, os.path.join(d, "frames-flat.json"))
+    r, model, _ = assemble(dict(inputs, frames=os.path.join(d, "frames-flat.json")), os.path.join(d, "out3"),
+                           "--tz-attachment-shift", "apex", expect=None)
+    check(r.returncode == 3 and os.path.join(d, "frames-flat.json") in r.stderr and "56.68 mm" in r.stderr
+          and not os.path.exists(model), "apex with r = 80 mm (a shift of 56.68 mm, beyond 50): exit 3 naming the "
+          "file (%s)" % r.stderr.strip())
     for bad in ("sideways", "60", "nan"):
         r = st.run("assemble", "--tz-attachment-shift", bad, "x.json")
         check(r.returncode == 2 and "--tz-attachment-shift" in r.stderr, "--tz-attachment-shift %s: exit 2" % bad)

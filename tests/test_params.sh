@@ -31,6 +31,12 @@ for v in '"apex"' 3.25; do
     "$bin/saddle-params" "$tmp/m.json" "$tmp/m"
     ok "model.tz_attachment_shift $v reaches saddle-assemble" 'grep -q -- "--tz-attachment-shift ${v//\"/}" $tmp/m/assemble.args'
 done
+echo '{"about": "no model keys"}' > "$tmp/m.json"
+"$bin/saddle-params" "$tmp/m.json" "$tmp/m0"
+ok "model: the attachment shifts default to apex and auto" 'grep -q -- "--tz-attachment-shift apex" $tmp/m0/assemble.args && grep -q -- "--mc1-attachment-shift auto" $tmp/m0/assemble.args'
+echo '{"model": {"tz_attachment_shift": 0, "mc1_attachment_shift": 0}}' > "$tmp/m.json"
+"$bin/saddle-params" "$tmp/m.json" "$tmp/m00"
+ok "model: 0 and 0 give SPEC's table as printed" 'grep -q -- "--tz-attachment-shift 0" $tmp/m00/assemble.args && grep -q -- "--mc1-attachment-shift 0" $tmp/m00/assemble.args'
 ok "the sample phantom's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/phantom.json" "$tmp/ph" && grep -q -- "--mc1-attachment-shift auto" $tmp/ph/assemble.args && grep -q -- "--tz-attachment-shift apex" $tmp/ph/assemble.args'
 ok "the real-anatomy sample's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/opensim-hand.json" "$tmp/oh" && grep -q -- "--mc1-attachment-shift auto" $tmp/oh/assemble.args && grep -q -- "--tz-attachment-shift apex" $tmp/oh/assemble.args'
 

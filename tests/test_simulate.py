@@ -28,7 +28,8 @@ truths computed here, independently of the C code:
 - --help, usage errors (2) and invalid inputs (3: unknown muscle, bad knots,
   unknown override, a broken model) with messages naming the file, and no
   output;
-- SPEC §6.4's attachments on the phantom's whole MC1: flexion tips MC1 out
+- SPEC §6.4's attachments as printed (subject.json: both shifts 0) on the
+  phantom's whole MC1: flexion tips MC1 out
   of the joint (caught, t ~ 0.15 s); with saddle-assemble
   --mc1-attachment-shift auto it runs on; with the sample subject's settings
   (--tz-attachment-shift apex as well) the whole flexion comes to rest at
@@ -73,6 +74,10 @@ def build_model():
         p = st.run("phantom", "--seed", 1, os.path.join(subjects, "phantom"))
         if p.returncode:
             raise SystemExit("saddle-phantom failed: " + p.stderr)
+    # SPEC §6.4's attachments as printed (the pipeline's default shifts carry them to the
+    # bones; check_sample_settings runs those)
+    with open(os.path.join(subjects, "phantom", "subject.json"), "w") as fp:
+        json.dump({"model": {"tz_attachment_shift": 0, "mc1_attachment_shift": 0}}, fp)
     model = os.path.join(out, "phantom", "model", "model.json")
     r = subprocess.run(["make", "--no-print-directory", "-j2", "-f", "pipeline/Makefile", "BIN=" + st.BIN,
                         "SUBJECTS=" + subjects, "OUT=" + out, model], cwd=SRC, capture_output=True, text=True)
