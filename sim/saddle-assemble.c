@@ -82,7 +82,7 @@ static void usage(void)
            "rigid, a mesh without faces or over 1 m across, a missing entry), 1 other failure.\n");
 }
 
-/* An attachment shift's argument: the word (*word = 1, *mm = 0) or a
+/* An attachment shift's argument: the word (*is_word = 1, *mm = 0) or a
  * length within 50 mm; nonzero if it is neither. */
 static int shift_arg(const char *arg, const char *word, double *mm, int *is_word)
 {
