@@ -57,6 +57,15 @@ static inline LANE_TARGET VD L_(splat)(double x)
     return v;
 }
 
+static inline LANE_TARGET VI L_(spliti)(long long x)
+{
+    VI v;
+    UNROLL
+    for (int l = 0; l < LANES; l++)
+        v[l] = x;
+    return v;
+}
+
 static inline LANE_TARGET VD L_(load)(const double *p)
 {
     VD v;
@@ -256,6 +265,22 @@ static inline LANE_TARGET VD L_(neg_log1m_z)(VD z)
     return 2 * z * ((r0 + r1 * w4) + r2 * w8);
 }
 
+/* -ln(1 - x) for 1/4 < x < 1 by contact_neg_log1m_big's operations
+ * (contact_law.h) in each lane. */
+static inline LANE_TARGET VD L_(neg_log1m_big)(VD x)
+{
+    const VI expo = L_(spliti)(0x7ff), mant = L_(spliti)(0x000fffffffffffffLL), one_bits = L_(spliti)(0x3ff0000000000000LL);
+    const VD y = 1 - x;
+    VI b = (VI)y;
+    VI e = ((b >> 52) & expo) - 1023;
+    VD m = (VD)((b & mant) | one_bits);
+    const VI big = m > 1.41421356237309504880;      /* -1 where m > sqrt 2 */
+    m = (VD)(((VI)(m * 0.5) & big) | ((VI)m & ~big));
+    e = e - big;
+    const VD de = __builtin_convertvector(e, VD);
+    return 0 - (de * CONTACT_LN2_HI + (de * CONTACT_LN2_LO + L_(neg_log1m_z)((m - 1) / (m + 1))));
+}
+
 /* The forces of the active elements a[0..na) without friction (na a
  * multiple of SLOTS, padded with elements of zero area and penetration,
  * which add zeros), added to the slots; per element the tangent flag, and
@@ -268,21 +293,27 @@ static LANE_TARGET void L_(force_sum)(const lane_force *k, size_t na, const lane
     const VD wx = L_(splat)(k->w[0]), wy = L_(splat)(k->w[1]), wz = L_(splat)(k->w[2]);
     const VD bx = L_(splat)(k->b[0]), by = L_(splat)(k->b[1]), bz = L_(splat)(k->b[2]);
     const VD rx0 = L_(splat)(k->ref[0]), ry0 = L_(splat)(k->ref[1]), rz0 = L_(splat)(k->ref[2]);
-    const VD k2 = L_(splat)(2 * k->h * k->c), c2 = L_(splat)(k->c), h4 = L_(splat)(4 * k->h);
+    const VD k2 = L_(splat)(2 * k->h * k->c), c2 = L_(splat)(k->c), h4 = L_(splat)(4 * k->h), h2 = L_(splat)(2 * k->h);
     const int series = k->nonlinear && k->tangent_fraction >= 0.25;
     for (size_t j0 = 0; j0 < na; j0 += SLOTS) {
         UNROLL
         for (size_t g = 0; g < SLOTS; g += LANES) {
             const size_t j = j0 + g;
             VD u = L_(load)(a->u + j), A = L_(load)(a->A + j), Fn;
-            int all = series;
+            int all = series, within = series;
             UNROLL
             for (int l = 0; l < LANES; l++) {
                 tn[j + (size_t)l] = 0;
                 all &= u[l] <= 0.5 * k->h;
+                within &= u[l] / (2 * k->h) <= k->tangent_fraction;
             }
             if (all) {
                 Fn = k2 * A * L_(neg_log1m_z)(u / (h4 - u));     /* contact_spring_force, every lane */
+            } else if (within) {
+                /* contact_spring_force, every lane before the tangent: the series or the big branch */
+                const VI small = u <= L_(splat)(0.5 * k->h);
+                const VD fs = L_(neg_log1m_z)(u / (h4 - u)), fb = L_(neg_log1m_big)(u / h2);
+                Fn = k2 * A * (VD)(((VI)fs & small) | ((VI)fb & ~small));
             } else if (!k->nonlinear) {
                 Fn = c2 * A * u;                                 /* eq. 3.48 */
             } else {

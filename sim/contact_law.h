@@ -8,6 +8,8 @@
 #define SADDLE_CONTACT_LAW_H
 
 #include <math.h>
+#include <stdint.h>
+#include <string.h>
 
 /* c = E (1 - nu) / ((1 + nu)(1 - 2 nu) 2h), eq. 3.46 (two equal layers of
  * thickness h; E in N/mm^2 = MPa gives N/mm^3). */
@@ -31,10 +33,37 @@ static inline double contact_neg_log1m_z(double z)
     return 2 * z * ((r0 + r1 * w4) + r2 * w8);
 }
 
+/* Cody and Waite's split of ln 2: LN2_HI has trailing zero bits, so
+ * e LN2_HI is exact for the small integers e used here. */
+#define CONTACT_LN2_HI 6.93147180369123816490e-01
+#define CONTACT_LN2_LO 1.90821492927058770002e-10
+
+/* -ln(1 - x) for 1/4 < x < 1: y = 1 - x (exact above 1/2, one rounding
+ * below) as m 2^e with m in (sqrt(1/2), sqrt(2)] taken from its bits,
+ * ln m = 2 atanh((m - 1)/(m + 1)) by the series above (|z| < 0.172: exact
+ * to rounding), within 1e-15 relative of log1p (the rounding of 1 - x
+ * below 1/2 and of the sum). contact_lanes.h does the same
+ * operations in lanes: change both together. */
+static inline double contact_neg_log1m_big(double x)
+{
+    double y = 1 - x, m;
+    uint64_t b;
+    memcpy(&b, &y, sizeof b);
+    long long e = (long long)((b >> 52) & 0x7ff) - 1023;
+    b = (b & 0x000fffffffffffffULL) | 0x3ff0000000000000ULL;
+    memcpy(&m, &b, sizeof m);
+    if (m > 1.41421356237309504880) {
+        m = m * 0.5;
+        e = e + 1;
+    }
+    double de = (double)e;
+    return 0 - (de * CONTACT_LN2_HI + (de * CONTACT_LN2_LO + contact_neg_log1m_z((m - 1) / (m + 1))));
+}
+
 /* -ln(1 - x), 0 <= x < 1. */
 static inline double contact_neg_log1m(double x)
 {
-    return x <= 0.25 ? contact_neg_log1m_z(x / (2 - x)) : -log1p(-x);
+    return x <= 0.25 ? contact_neg_log1m_z(x / (2 - x)) : contact_neg_log1m_big(x);
 }
 
 /* Spring force of an element of area A penetrated by u >= 0:
@@ -52,9 +81,9 @@ static inline double contact_spring_force(int nonlinear, double c, double h, dou
         return k * contact_neg_log1m_z(u / (4 * h - u));       /* eq. 3.50 with its factor 2h */
     double x = u / (2 * h);
     if (x <= xt)
-        return k * -log1p(-x);
+        return k * contact_neg_log1m(x);
     *tangent = 1;   /* the tangent line at xt: value and slope c A / (1 - xt) continue */
-    return k * (-log1p(-xt) + (x - xt) / (1 - xt));
+    return k * (contact_neg_log1m(xt) + (x - xt) / (1 - xt));
 }
 
 /* Magnitude of the regularised Coulomb friction force (eq. 2.39) for a

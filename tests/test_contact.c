@@ -531,6 +531,15 @@ static void test_law(void)
     }
     printf("   x in (0, 0.25]: largest relative difference %.2e (limit 2e-15)\n", worst);
     CHECK(worst < 2e-15);
+    /* beyond 1/4: from the bits of 1 - x (contact_neg_log1m_big) */
+    worst = 0;
+    for (int i = 1; i <= 100000; i++) {
+        double x = 0.25 + 0.7499 * i / 100000.0, want = -log1p(-x), got = contact_neg_log1m(x);
+        double e = fabs(got - want) / want;
+        worst = e > worst ? e : worst;
+    }
+    printf("   x in (0.25, 0.9999]: largest relative difference %.2e (limit 1e-15)\n", worst);
+    CHECK(worst < 1e-15);
 }
 
 /* ---------------------------------------------------------------- 2 */
