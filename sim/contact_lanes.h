@@ -305,7 +305,10 @@ static LANE_TARGET void L_(force_sum)(const lane_force *k, size_t na, const lane
             for (int l = 0; l < LANES; l++) {
                 tn[j + (size_t)l] = 0;
                 all &= u[l] <= 0.5 * k->h;
-                within &= u[l] / (2 * k->h) <= k->tangent_fraction;
+                /* before the tangent, and past 0.5 h also x > 1/4 (where rounding makes x = 1/4 the
+                 * scalar law takes the series of x: that group goes one lane at a time) */
+                const double x = u[l] / (2 * k->h);
+                within &= x <= k->tangent_fraction && (u[l] <= 0.5 * k->h || x > 0.25);
             }
             if (all) {
                 Fn = k2 * A * L_(neg_log1m_z)(u / (h4 - u));     /* contact_spring_force, every lane */
