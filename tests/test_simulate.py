@@ -478,8 +478,8 @@ def main():
             check(load(path("drift.json"))["quaternion_norm_drift"] < 1e-9, "|q| drift < 1e-9 over 0.5 s")
             check_collapse(T, eq_args, model_path, rest)
     if eq:
-        check_attachment_shift(model_path, eq, flexion)
-        check_sample_settings(model_path, flexion)
+        shifted = check_attachment_shift(model_path, eq, flexion)
+        check_sample_settings(model_path, flexion, shifted)
     return summary("test_simulate")
 
 
@@ -525,7 +525,7 @@ def assemble_variant(model_path, name, *opts):
     return sm, (seq if p.returncode == 0 else None)
 
 
-def check_sample_settings(model_path, flexion):
+def check_sample_settings(model_path, flexion, shifted):
     """The sample phantom's settings (data/subjects/phantom.json: the TZ
     shift apex, then the MC1 shift auto): the whole flexion (0.5 s) runs
     in the joint and MC1 comes to rest near the thesis's full flexion
@@ -534,10 +534,9 @@ def check_sample_settings(model_path, flexion):
     want = load(os.path.join(SRC, "data", "subjects", "phantom.json"))["model"]
     check(want == {"tz_attachment_shift": "apex", "mc1_attachment_shift": "auto"},
           "the sample phantom's settings: TZ shift apex, MC1 shift auto")
+    apex = assemble_variant(model_path, "apex", "--tz-attachment-shift", "apex", "--mc1-attachment-shift", "auto")
     runs = {}
-    for name, opts in (("apex", ("--tz-attachment-shift", "apex", "--mc1-attachment-shift", "auto")),
-                       ("shifted", ("--mc1-attachment-shift", "auto"))):
-        sm, seq = assemble_variant(model_path, name, *opts)
+    for name, (sm, seq) in (("apex", apex), ("shifted", shifted)):
         if not seq:
             return
         simulate("--report", path(name + "-full.json"), "--equilibrium", seq, sm, flexion, path(name + "-full.csv"))
@@ -559,8 +558,8 @@ def check_sample_settings(model_path, flexion):
 def check_attachment_shift(model_path, eq, flexion):
     """The phantom's whole MC1 puts SPEC §6.4's distal attachments mid-shaft:
     under the flexors MC1 tips out of the joint (t ~ 0.15 s). With the
-    attachments shifted as the sample subject's settings do
-    (--mc1-attachment-shift auto) it stays in the joint."""
+    distal attachments shifted (--mc1-attachment-shift auto) it stays in
+    the joint. Returns that model and its equilibrium."""
     p = simulate("--duration", "0.3", "--report", path("tip.json"), "--equilibrium", eq, model_path, flexion,
                  path("tip.csv"))
     r = load(path("tip.json"))
@@ -569,7 +568,7 @@ def check_attachment_shift(model_path, eq, flexion):
           % (r["sim_s"], r["problems"][0] if r["problems"] else ""))
     sm, seq = assemble_variant(model_path, "shifted", "--mc1-attachment-shift", "auto")
     if not seq:
-        return
+        return sm, seq
     p = simulate("--duration", "0.3", "--report", path("shifted.json"), "--equilibrium", seq, sm, flexion,
                  path("shifted.csv"))
     r = load(path("shifted.json"))
@@ -586,6 +585,7 @@ def check_attachment_shift(model_path, eq, flexion):
           "shifted attachments: the flexors turn MC1's long axis palmar (%+.1f deg in the x-y plane) and that reads "
           "as flexion (%+.1f deg)" % (turn, T.a[-1, T.c["flexion_deg"]]))
     check_collapse_chord(T, load(sm), seq, sm, flexion)
+    return sm, seq
 
 
 def segment_dist(p, a, b):
