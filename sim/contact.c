@@ -452,15 +452,19 @@ typedef struct {
     double s, tmax_test;    /* the search distance; tmax of the ray test */
     const double *elem, *ray;
     const uint32_t *first;  /* the certificates' first listed triangles */
+    const uint32_t *list;   /* and their lists (CERT_MAX per element) */
+    const uint32_t *face;   /* the slave tree's mesh face of each leaf-order triangle */
 } lane_rays;
 typedef struct {
     double *u, *A, *C[3], *n[3];    /* per active element (or work item): u, A_k, C_e, n_e (slave frame) */
 } lane_active;
 typedef struct {
     const uint32_t *wi;     /* a chunk's work items: their elements */
+    const int *wnt;         /* and how many of their listed triangles to test */
     unsigned char *wmode;   /* set to W_DONE */
     uint8_t *wq;            /* per item: where its results are in the buffers below */
     long long *ok;          /* the buffers, in whole lanes: active (-1) or not (0), */
+    uint32_t *li;           /* the slave triangle (leaf order) hit, */
     lane_active r;          /* and u, A_k, C_e, n_e */
 } lane_items;
 typedef struct {
@@ -642,7 +646,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     double sum[SUM_N][SLOTS] = {{0}};     /* the force loop's slots without friction */
     const int lanes = pass_lanes(p);
     const lane_rays lr = {{R00, R01, R02, R10, R11, R12, R20, R21, R22}, {T0, T1, T2}, s, s * (1 + 1e-12),
-                          Ms->elem, S->bvh.ray, pc ? pc->first : NULL};
+                          Ms->elem, S->bvh.ray, pc ? pc->first : NULL, pc ? pc->list : NULL, S->bvh.face};
     lane_active act = {au, aA, {aC[0], aC[1], aC[2]}, {an[0], an[1], an[2]}};
     const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
                            {refx, refy, refz}};
@@ -651,6 +655,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     uint8_t wq[CHUNK];
     _Static_assert(CHUNK <= 256, "wq holds a chunk's positions");
     long long sok[CHUNK];
+    uint32_t sli[CHUNK];
     double su[CHUNK], sA[CHUNK], sC[3][CHUNK], sn[3][CHUNK];
     /* the certificates' arrays, the live epochs' ids and motion bounds */
     lane_heads lh = {0};
@@ -679,6 +684,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
          * tested one by one, to the force loop's arrays at w; then to their
          * place among the active ones (na <= w) */
         size_t nw = 0, pk[CHUNK], np = 0;     /* pk: the items with one listed triangle to test */
+        size_t pm[CHUNK], nm = 0;             /* pm: those with more */
         if (pc) {
             /* the elements that the cheap bound of the motion since their certificates leaves,
              * with that bound (the arrays are padded to whole lanes with elements it always
@@ -719,6 +725,8 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 wmode[nw] = (unsigned char)(listed ? W_LIST : valid ? W_TREE : W_RENEW);
                 pk[np] = nw;            /* the items with one listed triangle: for the lanes (below) */
                 np += (size_t)(listed && nt == 1);
+                pm[nm] = nw;
+                nm += (size_t)(listed && nt > 1);
                 nw += (size_t)!(listed && nt == 0);     /* none within reach: inactive */
             }
         } else {
@@ -729,14 +737,20 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             }
         }
         const int singles = pc && !partial;     /* hit_single runs (and W_DONE items exist) */
-        const lane_items it = {wi, wmode, wq, sok, {su, sA, {sC[0], sC[1], sC[2]}, {sn[0], sn[1], sn[2]}}};
+        const lane_items it = {wi, wnt, wmode, wq, sok, sli, {su, sA, {sC[0], sC[1], sC[2]}, {sn[0], sn[1], sn[2]}}};
         if (singles) {
             size_t q = 0;
 #ifdef CONTACT_AVX2
             if (lanes == 4)
                 q = hit_single_x4(&lr, pk, np, 0, &it);
 #endif
-            hit_single_x2(&lr, pk + q, np - q, q, &it);   /* an odd one left goes through the scalar test */
+            q += hit_single_x2(&lr, pk + q, np - q, q, &it);   /* an odd one left goes through the scalar test */
+            size_t qm = 0;
+#ifdef CONTACT_AVX2
+            if (lanes == 4)
+                qm = hit_multi_x4(&lr, pm, nm, q, &it);
+#endif
+            hit_multi_x2(&lr, pm + qm, nm - qm, q + qm, &it);
         }
         for (size_t w = 0; w < nw; w++) {
             const int mode = wmode[w];
@@ -889,6 +903,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 _Static_assert(sizeof modes == 4, "four items' modes in one word");
                 size_t c = 4;
                 if (!(w + 4 <= nw && (memcpy(&modes, wmode + w, 4), modes == W_DONE * 0x01010101u) &&
+                      wq[w + 3] == j + 3 && wq[w + 1] == j + 1 && wq[w + 2] == j + 2 &&
                       (sok[j] & sok[j + 1] & sok[j + 2] & sok[j + 3]))) {
                     if (!sok[j])
                         continue;
@@ -896,7 +911,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 }
                 for (size_t l = 0; l < c; l++) {
                     ai[na + l] = wi[w + l];
-                    ali[na + l] = pc->first[wi[w + l]];     /* hit_single tests that one triangle */
+                    ali[na + l] = sli[j + l];
                     apart[na + l] = 0;
                 }
                 if (c == 4)

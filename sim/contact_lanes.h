@@ -175,14 +175,19 @@ static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n
     return nk;
 }
 
-/* The elements pk[0..np) of a chunk's work items, each with exactly one
- * listed triangle, LANES at a time: the transform of the element, the ray
- * test of contact_tri_hit2 (tmax = s, nothing behind) and the facing test;
- * the results to o's buffers from position at on (whole vectors), the
+/* The work items pk[0..np) of a chunk, each with its first nt (wnt) listed
+ * triangles to test, LANES items at a time: the transform of the element,
+ * the ray test of contact_tri_hit2 (tmax = s, nothing behind) on each of
+ * its triangles, the least (t, face) of the hits as contact_tri_list2
+ * keeps it (testing every triangle against s rather than against the
+ * best so far gives the same winner: a triangle the shrinking bound would
+ * reject is farther than the best), and the facing test of the winner.
+ * multi = 0: every item has the one triangle first[i] (wnt not read).
+ * The results to o's buffers from position at on (whole vectors), the
  * items marked W_DONE with their position. Returns how many it took (a
  * multiple of LANES); the rest are left as they were. */
-static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, size_t np, size_t at,
-                                         const lane_items *o)
+static inline __attribute__((always_inline)) LANE_TARGET size_t
+L_(hit_list)(const lane_rays *k, const size_t *pk, size_t np, size_t at, const lane_items *o, int multi)
 {
     VD R[9], T[3];
     UNROLL
@@ -193,29 +198,33 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
         T[q] = L_(splat)(k->T[q]);
     const VD zero = L_(splat)(0), one = L_(splat)(1), mone = L_(splat)(-1), neps = L_(splat)(-1e-9),
              heps = L_(splat)(1 + 1e-9), tm = L_(splat)(k->tmax_test), s = L_(splat)(k->s);
+    const VI none = L_(spliti)(-1);
     /* o's pointers in locals: the byte stores may alias anything */
     unsigned char *const wmode = o->wmode;
     uint8_t *const wq = o->wq;
     const uint32_t *const wi = o->wi;
+    const int *const wnt = o->wnt;
     long long *const okp = o->ok;
+    uint32_t *const lip = o->li;
     double *const dst[8] = {o->r.u, o->r.A, o->r.C[0], o->r.C[1], o->r.C[2], o->r.n[0], o->r.n[1], o->r.n[2]};
     size_t q = 0;
     for (; q + LANES <= np; q += LANES) {
-        const double *ep[LANES], *tp[LANES];
+        const double *ep[LANES];
+        const uint32_t *tl[LANES];
+        VI nt;
+        int ntmax = 1;
         UNROLL
         for (int l = 0; l < LANES; l++) {
-            const size_t i = wi[pk[q + (size_t)l]];
-            const uint32_t t = k->first[i];
+            const size_t w = pk[q + (size_t)l], i = wi[w];
             ep[l] = k->elem + 8 * i;
-            tp[l] = k->ray + 12 * (size_t)t;
+            tl[l] = multi ? k->list + CERT_MAX * i : k->first + i;
+            nt[l] = multi ? wnt[w] : 1;
+            ntmax = multi && wnt[w] > ntmax ? wnt[w] : ntmax;
         }
-        VD e[8], r[12];
+        VD e[8];
         UNROLL
         for (size_t c = 0; c < 8; c += LANES)
             L_(load_cols)(ep, c, e + c);
-        UNROLL
-        for (size_t c = 0; c < 12; c += LANES)
-            L_(load_cols)(tp, c, r + c);
         const VD C0 = R[0] * e[0] + R[1] * e[1] + R[2] * e[2] + T[0];
         const VD C1 = R[3] * e[0] + R[4] * e[1] + R[5] * e[2] + T[1];
         const VD C2 = R[6] * e[0] + R[7] * e[1] + R[8] * e[2] + T[2];
@@ -223,23 +232,47 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
         const VD n1 = R[3] * e[3] + R[4] * e[4] + R[5] * e[5];
         const VD n2 = R[6] * e[3] + R[7] * e[4] + R[8] * e[5];
         const VD d0 = -n0, d1 = -n1, d2 = -n2;
-        /* contact_tri_hit2: r = origin (3), normal (3), the two barycentric rows (3 + 3) */
-        const VD s0 = C0 - r[0], s1 = C1 - r[1], s2 = C2 - r[2];
-        const VD det = d0 * r[3] + d1 * r[4] + d2 * r[5];
-        const VD tn = -(s0 * r[3] + s1 * r[4] + s2 * r[5]);
-        const VI pos = det > zero;
-        const VD sg = (VD)((pos & (VI)one) | (~pos & (VI)mone));
-        const VD ad = sg * det, st = sg * tn;
-        const VD q0 = ad * s0 + st * d0, q1 = ad * s1 + st * d1, q2 = ad * s2 + st * d2;
-        const VD u = r[6] * q0 + r[7] * q1 + r[8] * q2;
-        const VD v = r[9] * q0 + r[10] * q1 + r[11] * q2;
-        const VD lo = neps * ad, hi = heps * ad;
-        const VD tt = tn / det;
-        const VI in = (st > zero) & (st <= ad * tm) & ~((u < lo) | (v < lo) | (u + v > hi)) & (tt > zero) & (tt <= s);
-        /* facing (n_e . N < 0, N the triangle's normal, unnormalised: det = d . N = -n_e . N to the
-         * bit), else C_e is outside the slave */
-        const VI ok = in & (det > zero);
-        const VD out[8] = {tt, e[6], C0, C1, C2, n0, n1, n2};
+        VD best = s;
+        VI hit = none, li = none, fac = L_(spliti)(0);
+        for (int j = 0; j < ntmax; j++) {
+            const double *tp[LANES];
+            VI tri, face;
+            UNROLL
+            for (int l = 0; l < LANES; l++) {
+                const uint32_t t = tl[l][j < nt[l] ? j : 0];
+                tri[l] = t;
+                face[l] = multi ? (long long)k->face[t] : 0;
+                tp[l] = k->ray + 12 * (size_t)t;
+            }
+            VD r[12];
+            UNROLL
+            for (size_t c = 0; c < 12; c += LANES)
+                L_(load_cols)(tp, c, r + c);
+            /* contact_tri_hit2: r = origin (3), normal (3), the two barycentric rows (3 + 3) */
+            const VD s0 = C0 - r[0], s1 = C1 - r[1], s2 = C2 - r[2];
+            const VD det = d0 * r[3] + d1 * r[4] + d2 * r[5];
+            const VD tn = -(s0 * r[3] + s1 * r[4] + s2 * r[5]);
+            const VI pos = det > zero;
+            const VD sg = (VD)((pos & (VI)one) | (~pos & (VI)mone));
+            const VD ad = sg * det, st = sg * tn;
+            const VD q0 = ad * s0 + st * d0, q1 = ad * s1 + st * d1, q2 = ad * s2 + st * d2;
+            const VD u = r[6] * q0 + r[7] * q1 + r[8] * q2;
+            const VD v = r[9] * q0 + r[10] * q1 + r[11] * q2;
+            const VD lo = neps * ad, hi = heps * ad;
+            const VD tt = tn / det;
+            const VI in = (st > zero) & (st <= ad * tm) & ~((u < lo) | (v < lo) | (u + v > hi)) & (tt > zero) &
+                          (tt <= s) & (L_(spliti)(j) < nt);
+            /* contact_hit2_add: the least (t, face) */
+            const VI upd = in & (tt <= best) & ((tt < best) | (hit < 0) | (face < hit));
+            best = (VD)((upd & (VI)tt) | (~upd & (VI)best));
+            hit = (upd & face) | (~upd & hit);
+            li = (upd & tri) | (~upd & li);
+            /* facing (n_e . N < 0, N the triangle's normal, unnormalised: det = d . N = -n_e . N to the
+             * bit), else C_e is outside the slave */
+            fac = (upd & (det > zero)) | (~upd & fac);
+        }
+        const VI ok = (hit >= 0) & fac;
+        const VD out[8] = {best, e[6], C0, C1, C2, n0, n1, n2};
         memcpy(okp + at + q, &ok, sizeof ok);
         UNROLL
         for (int c = 0; c < 8; c++)
@@ -249,9 +282,22 @@ static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, s
             const size_t w = pk[q + (size_t)l];
             wmode[w] = W_DONE;
             wq[w] = (uint8_t)(at + q + (size_t)l);
+            lip[at + q + (size_t)l] = (uint32_t)li[l];
         }
     }
     return q;
+}
+
+static LANE_TARGET size_t L_(hit_single)(const lane_rays *k, const size_t *pk, size_t np, size_t at,
+                                         const lane_items *o)
+{
+    return L_(hit_list)(k, pk, np, at, o, 0);
+}
+
+static LANE_TARGET size_t L_(hit_multi)(const lane_rays *k, const size_t *pk, size_t np, size_t at,
+                                        const lane_items *o)
+{
+    return L_(hit_list)(k, pk, np, at, o, 1);
 }
 
 /* -ln(1 - x) by the series of contact_neg_log1m_z (contact_law.h), the
