@@ -22,7 +22,7 @@
  *     to its stationary point (p_d = p_e = 0) and onto it (p_f = 0).
  * A patch that is a paraboloid in some pose is recovered exactly.
  *
- * Quartic terms (default; --terms quadric for eq. 3.27 alone): the fit is
+ * Quartic terms (option, --terms quartic; the default is eq. 3.27 alone): the fit is
  *     z = p_a x² + p_b xy + p_c y² + p_d x + p_e y + p_f
  *         + p_40 x⁴ + p_31 x³y + p_22 x²y² + p_13 xy³ + p_04 y⁴,
  * with no cubic terms, and the conditions and the best fit as above on
@@ -49,10 +49,19 @@
  * same on the raw, corrected and smoothed surfaces; on the analytic
  * surface sampled at the same vertices the fit is exact to 0.01 deg.
  * axis_sd_deg below is what independent noise would give; the real scatter
- * is larger.
+ * is larger. Along the concave direction a turn about its centre of
+ * curvature (r + kappa from the TZ origin) changes the patch only at third
+ * order, so there the origin is least determined: on the phantom (seeds
+ * 1-9, with and without noise, --terms quartic --window off) it lies
+ * -0.19 mm (SD 0.13) off on average. Dropping the 3 % of V_S that makes it
+ * lopsided in that direction about the true vertex removes the bias (17 of
+ * 18 origins within 0.3 mm); the same mirror window about the fitted vertex,
+ * iterated to its fixed point, does not (13 of 18), nor does a robust
+ * (biweight) reweighting (8-11 of 18).
  *
- * Symmetric window (option, --window on): the automatic selection V_S (SPEC §4 step 1)
- * is where MC1 happens to be close, so it is lopsided about the vertex;
+ * Symmetric window (default; --window off: all of V_S): the automatic
+ * selection V_S (SPEC §4 step 1) is where MC1 happens to be close, so it
+ * is lopsided about the vertex;
  * with a surface that is not exactly a quadric (a circular arc, a real
  * bone) a lopsided patch biases the axis and the vertex. The weights of
  * the fit are therefore 1 on the part of V_S that is point-symmetric and
@@ -81,8 +90,8 @@
 #define PARAB_TERMS 11    /* p_a..p_f and the five quartic terms */
 
 typedef struct {
-    int quartic;            /* 1: the quadric plus the five quartic terms (default); 0: eq. 3.27 as it is */
-    int window;             /* 1: symmetric window; 0: every vertex of V_S, weight 1 (default) */
+    int quartic;            /* 1: the quadric plus the five quartic terms; 0: eq. 3.27 as it is (default) */
+    int window;             /* 1: symmetric window (default); 0: every vertex of V_S, weight 1 */
     double taper;           /* mm [2] */
     int max_iter;           /* window iterations [200] */
     double tol;             /* fixed point reached when the origin moves less than tol mm and the
