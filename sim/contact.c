@@ -651,7 +651,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const lane_force lf = {nonlin, moving, pc_, ph, xt, lam, damp, sg, {ax, ay, az}, {wx, wy, wz}, {bx, by, bz},
                            {refx, refy, refz}};
     size_t active = 0, tangent = 0, nwarm = 0, ncold = 0;
-    /* a chunk's results of hit_single (in whole vectors), per item at wq */
+    /* a chunk's results of hit_single and hit_multi (in whole vectors), per item at wq */
     uint8_t wq[CHUNK];
     _Static_assert(CHUNK <= 256, "wq holds a chunk's positions");
     long long sok[CHUNK];
@@ -671,16 +671,17 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
      * one), the elements that need a test at all and what test: the first nt
      * triangles of the list, a tree search under a valid certificate (its
      * list overflowed), a new certificate, or (no cache) a tree search; (2)
-     * the elements with a single listed triangle in lanes (hit_single: each
-     * lane the scalar arithmetic of the transform and of contact_tri_hit2,
-     * so the same bits); (3) the others one by one; (4) the active ones in
-     * element order to the force loop's arrays. */
+     * the elements with listed triangles to test in lanes, those with one
+     * (hit_single) and those with more (hit_multi): each lane the scalar
+     * arithmetic of the transform and of contact_tri_hit2, so the same
+     * bits; (3) the others one by one; (4) the active ones in element order
+     * to the force loop's arrays. */
     for (size_t i0 = e0; i0 < e1; i0 += CHUNK) {
         size_t i1 = i0 + CHUNK < e1 ? i0 + CHUNK : e1, na = 0;
         uint32_t wi[CHUNK], wli[CHUNK];
         int wnt[CHUNK];
         unsigned char wmode[CHUNK], wok[CHUNK];
-        /* the results of work item w go to hit_single's buffers (at wq[w]) or,
+        /* the results of work item w go to the lanes' buffers (at wq[w]) or,
          * tested one by one, to the force loop's arrays at w; then to their
          * place among the active ones (na <= w) */
         size_t nw = 0, pk[CHUNK], np = 0;     /* pk: the items with one listed triangle to test */
@@ -736,7 +737,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 wmode[nw++] = W_PLAIN;
             }
         }
-        const int singles = pc && !partial;     /* hit_single runs (and W_DONE items exist) */
+        const int singles = pc && !partial;     /* the lanes run (and W_DONE items exist) */
         const lane_items it = {wi, wnt, wmode, wq, sok, sli, {su, sA, {sC[0], sC[1], sC[2]}, {sn[0], sn[1], sn[2]}}};
         if (singles) {
             size_t q = 0;
@@ -744,7 +745,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
             if (lanes == 4)
                 q = hit_single_x4(&lr, pk, np, 0, &it);
 #endif
-            q += hit_single_x2(&lr, pk + q, np - q, q, &it);   /* an odd one left goes through the scalar test */
+            q += hit_single_x2(&lr, pk + q, np - q, q, &it);   /* an odd one left: the scalar test */
             size_t qm = 0;
 #ifdef CONTACT_AVX2
             if (lanes == 4)
