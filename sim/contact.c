@@ -277,8 +277,9 @@ static int pass_may_touch(const contact_surface *Ms, const contact_surface *S, c
  * lb <= M then need a test, and none while M < lb[0] (an element near
  * the slave but out of contact costs no test). M is bounded through an
  * epoch, a pose from which the cache counts the motion of the rays: a
- * point p of element i's segment moves by at most sigma (reach_i + g) +
- * |w| from there (epoch_motion), and M <= m0 + that bound now, m0 being
+ * point p of element i's segment moves by at most sigma reach_i + |w|
+ * from there (epoch_motion; reach_i bounds |p - c| over the segment), and
+ * M <= m0 + that bound now, m0 being
  * the bound when the certificate was made. A new epoch starts when the
  * newest has seen a motion of r / EPOCHS; EPOCHS are alive at a time, so
  * that certificates stay valid until their own bound runs out (renewed
@@ -307,8 +308,9 @@ typedef struct {
     double search, back;    /* the segments the certificates cover: ahead, most behind */
     size_t ne;
     uint32_t *epoch;        /* per element: the id of its certificate's epoch (0: none) */
-    float *reach;           /* per element: |centroid - c| in the master frame (c: the master box's centre;
-                             * rounded up) */
+    float *reach;           /* per element: the largest |p - c| over its segment in the master frame (c: the
+                             * master box's centre; rounded up), for the search and back below */
+    double reach_max;       /* the largest of them */
     float *slack;           /* per element: min(r, lb[0]) - m0 rounded down (-inf: the list overflowed):
                              * while the epoch's bound of the element's motion stays below it, no triangle
                              * can meet the ray, and the rest need not be read */
@@ -377,16 +379,6 @@ static motion epoch_motion(const contact_surface *Ms, const epoch *ep, const pas
         sig = rot < sig ? rot : sig;
     }
     return (motion){sig, sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])};
-}
-
-/* The bound for every ray at once: the ball (c, rho) holds the master's
- * centroids; g is the segments' longest reach from them. */
-static double motion_all(const contact_surface *Ms, motion m, double g)
-{
-    double rho2 = 0;
-    for (int i = 0; i < 3; i++)
-        rho2 += 0.25 * (Ms->hi[i] - Ms->lo[i]) * (Ms->hi[i] - Ms->lo[i]);
-    return m.sigma * (sqrt(rho2) + g) + m.w;
 }
 
 static float float_up(double v)
@@ -472,7 +464,6 @@ typedef struct {
     const float *reach, *slack;
     uint32_t eid[EPOCHS];   /* the live epochs' ids (0: none) and bounds of the motion since */
     double esig[EPOCHS], ew[EPOCHS];
-    double g;               /* the segments' longest reach */
 } lane_heads;
 typedef struct {
     int nonlinear, moving;
@@ -565,13 +556,32 @@ static pass_cache *pass_cache_at(const contact_surface *Ms, const contact_params
         return NULL;
     pass_cache *pc = &cache->pass[which];
     const double s = p->search_distance, back = p->partial_elements ? Ms->rmax : 0, r = cache->radius;
-    if (pc->search != s || pc->back != back)
+    if (pc->search != s || pc->back != back) {
         for (int e = 0; e < EPOCHS; e++)
             pc->ep[e].id = 0;       /* other rays: nothing holds */
+        /* each segment's reach from c, from L behind its centroid to s ahead (L: its own reach
+         * behind with partial elements, else 0): the larger at its two ends, since the distance
+         * from c is convex along a segment */
+        for (size_t e = 0; e < Ms->ne; e++) {
+            const double *el = Ms->elem + 8 * e, L = p->partial_elements ? el[7] : 0;
+            double a2 = 0, b2 = 0;
+            for (int k = 0; k < 3; k++) {
+                const double x = el[k] - 0.5 * (Ms->lo[k] + Ms->hi[k]);
+                a2 += (x + L * el[3 + k]) * (x + L * el[3 + k]);
+                b2 += (x - s * el[3 + k]) * (x - s * el[3 + k]);
+            }
+            pc->reach[e] = float_up(sqrt(a2 > b2 ? a2 : b2) * (1 + 1e-12));
+        }
+        pc->reach_max = 0;
+        for (size_t e = 0; e < Ms->ne; e++)
+            pc->reach_max = pc->reach[e] > pc->reach_max ? pc->reach[e] : pc->reach_max;
+    }
     const double orth = orth_error(&k->R);
     double Dcur = INFINITY;
-    if (pc->ep[pc->cur].id)
-        Dcur = motion_all(Ms, epoch_motion(Ms, &pc->ep[pc->cur], k, orth), s + back);
+    if (pc->ep[pc->cur].id) {
+        const motion m = epoch_motion(Ms, &pc->ep[pc->cur], k, orth);
+        Dcur = m.sigma * pc->reach_max + m.w;       /* the most any ray has moved */
+    }
     if (!(Dcur < r / EPOCHS)) {
         /* a new epoch at this pose in place of the oldest */
         int e = pc->ep[pc->cur].id ? (pc->cur + 1) % EPOCHS : pc->cur;
@@ -620,7 +630,6 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     }
     const double s = p->search_distance;
     const int partial = p->partial_elements;
-    const double back = partial ? Ms->rmax : 0;     /* the longest reach behind a centroid */
     if (!el && !touch)
         return;
     const double R00 = k->R.m[0][0], R01 = k->R.m[0][1], R02 = k->R.m[0][2], R10 = k->R.m[1][0], R11 = k->R.m[1][1],
@@ -633,7 +642,6 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     const double ax = k->a.x, ay = k->a.y, az = k->a.z, wx = k->w.x, wy = k->w.y, wz = k->w.z, bx = k->b.x,
                  by = k->b.y, bz = k->b.z, refx = k->ref.x, refy = k->ref.y, refz = k->ref.z, sg = k->sign;
     const double *elem = Ms->elem, *tfn = S->tfn, *ray = S->bvh.ray;
-    const double g = s + back;
     /* In chunks: first find the active elements (the ray queries), then
      * their forces; two short loops keep more independent work in flight.
      * The active elements go to arrays (one per quantity, padded to whole
@@ -660,7 +668,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
     /* the certificates' arrays, the live epochs' ids and motion bounds */
     lane_heads lh = {0};
     if (pc) {
-        lh = (lane_heads){.epoch = pc->epoch, .reach = pc->reach, .slack = pc->slack, .g = g};
+        lh = (lane_heads){.epoch = pc->epoch, .reach = pc->reach, .slack = pc->slack};
         for (int e = 0; e < EPOCHS; e++) {
             lh.eid[e] = pc->ep[e].id;
             lh.esig[e] = mo[e].sigma;
@@ -784,7 +792,7 @@ run_pass_body(const contact_surface *Ms, const contact_surface *S, const contact
                 double ob[3] = {C[0] - L * d[0], C[1] - L * d[1], C[2] - L * d[2]};
                 int nx = contact_bvh_near_lb(&S->bvh, ob, d, s + L, r, x, lb, CERT_MAX);
                 pc->epoch[i] = pc->ep[pc->cur].id;
-                fc->m0 = float_up(mo[pc->cur].sigma * (pc->reach[i] + g) + mo[pc->cur].w);
+                fc->m0 = float_up(mo[pc->cur].sigma * pc->reach[i] + mo[pc->cur].w);
                 fc->n = nx;
                 pc->slack[i] = -INFINITY;
                 if (nx >= 0) {
@@ -1110,16 +1118,9 @@ sd_status contact_cache_new(const contact_surface *mc1, const contact_surface *t
             contact_cache_free(c);
             return sd_fail(err, SD_EFAIL, "out of memory for the contact cache");
         }
-        const contact_surface *M = masters[i];
-        for (size_t e = 0; e < M->ne; e++) {
+        for (size_t e = 0; e < masters[i]->ne; e++)
             c->pass[i].lb0[e] = c->pass[i].lb1[e] = INFINITY;     /* read (not used) before a first certificate */
-            double r2 = 0;
-            for (int k = 0; k < 3; k++) {
-                double x = M->elem[8 * e + k] - 0.5 * (M->lo[k] + M->hi[k]);
-                r2 += x * x;
-            }
-            c->pass[i].reach[e] = float_up(sqrt(r2) * (1 + 1e-12));
-        }
+        c->pass[i].search = NAN;    /* the reaches are set for the first pass's rays */
     }
     *out = c;
     return SD_OK;

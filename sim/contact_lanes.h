@@ -95,7 +95,7 @@ static const unsigned char pack_count_x4[16] = {0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2,
  * cheap bound does not show out of reach of every slave triangle, into
  * keep, with that bound in kb (+inf: the certificate's epoch is not
  * alive); returns how many (keep and kb have room for LANES - 1 more).
- * The bound of an element whose epoch is alive is sigma (reach + g) + w
+ * The bound of an element whose epoch is alive is sigma reach + w
  * in that epoch (see pass_cache), and it is skipped when the bound is
  * below its slack. */
 static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n, uint32_t *keep, double *kb)
@@ -103,7 +103,7 @@ static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n
     typedef uint32_t VU __attribute__((vector_size(4 * LANES)));
     typedef int32_t VS __attribute__((vector_size(4 * LANES)));
     typedef float VF __attribute__((vector_size(4 * LANES)));
-    const VD g = L_(splat)(h->g), inf = L_(splat)(INFINITY);
+    const VD inf = L_(splat)(INFINITY);
     VU none;
     UNROLL
     for (int l = 0; l < LANES; l++)
@@ -133,7 +133,7 @@ static LANE_TARGET size_t L_(head_keep)(const lane_heads *h, size_t i0, size_t n
         memcpy(&ep, h->epoch + i0 + j, sizeof ep);
         memcpy(&rf, h->reach + i0 + j, sizeof rf);
         memcpy(&sf, h->slack + i0 + j, sizeof sf);
-        const VD base = __builtin_convertvector(rf, VD) + g, slack = __builtin_convertvector(sf, VD);
+        const VD base = __builtin_convertvector(rf, VD), slack = __builtin_convertvector(sf, VD);
         const VS live = ep != none;
 #if LANES == 4
         const VU slot = ep & (EPOCHS - 1);
