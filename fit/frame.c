@@ -3,9 +3,11 @@
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "jsonio.h"
+#include "patch_mirror.h"
 
 void frame_defaults(frame_params *p)
 {
@@ -17,6 +19,9 @@ void frame_defaults(frame_params *p)
     p->ambiguity = 0.05;
     p->min_vertices = 100;
     p->restart_check = 1;
+    p->complete = 0;
+    p->complete_bin = 0.5;
+    p->complete_tol = 0.5;
 }
 
 void frame_result_free(frame_result *r)
@@ -24,6 +29,7 @@ void frame_result_free(frame_result *r)
     if (!r)
         return;
     artic_free(&r->tz.patch);
+    artic_free(&r->tz.completed);
     parab_free(&r->tz.fit);
 }
 
@@ -45,6 +51,38 @@ static void tz_warn(tz_frame *t, int ambiguous, const char *fmt, ...)
     va_end(ap);
 }
 
+/* The fit again on V_S completed mirror-symmetric (patch_mirror.h),
+ * from the fit on V_S. The convex circle is still fitted to V_S itself,
+ * in the new frame: the completion adds the far rim of the concave
+ * valley, where the bone rounds off and its convex profile is no longer
+ * the joint's (on the phantom the circle fitted to the completed patch
+ * is 0.15 mm small). */
+static sd_status tz_complete(const mesh *tz, const frame_params *p, tz_frame *t, sd_error *err)
+{
+    uint32_t *idx;
+    size_t n;
+    sd_status s = patch_mirror_complete(tz, &t->patch, &t->fit, p->complete_bin, p->complete_tol, &idx, &n, err);
+    if (s)
+        return s;
+    artic_params ap;
+    artic_defaults(&ap);
+    ap.mode = ARTIC_VERTICES;
+    ap.vertices = idx;
+    ap.nvertices = n;
+    s = artic_select(tz, NULL, &ap, &t->completed, err);
+    free(idx);
+    if (s)
+        return s;
+    vec3 o = t->fit.origin;
+    mat3 a = mat3_from_rows(t->fit.x, t->fit.y, t->fit.z);
+    parab_fit g;
+    if ((s = parab_fit_patch(&t->completed, &p->parab, &o, &a, &g, err)))
+        return s;
+    parab_free(&t->fit);
+    t->fit = g;
+    return SD_OK;
+}
+
 /* SPEC §4 TZ steps 1-4. */
 static sd_status tz_compute(const mesh *tz, const mesh *mc1, vec3 palmar, const frame_params *p, tz_frame *t,
                             sd_error *err)
@@ -57,6 +95,12 @@ static sd_status tz_compute(const mesh *tz, const mesh *mc1, vec3 palmar, const 
                 (unsigned long)t->patch.n, (unsigned long)p->min_vertices);
     if ((s = parab_fit_patch(&t->patch, &p->parab, NULL, NULL, &t->fit, err)))
         return s;
+    const artic_patch *fitted = &t->patch;
+    if (p->complete) {
+        if ((s = tz_complete(tz, p, t, err)))
+            return s;
+        fitted = &t->completed;
+    }
     parab_fit *f = &t->fit;
     if (f->window_note[0])
         tz_warn(t, 0, "%s", f->window_note);
@@ -147,7 +191,7 @@ static sd_status tz_compute(const mesh *tz, const mesh *mc1, vec3 palmar, const 
         vec3 o2 = vec3_axpy(0.2, f->z, vec3_axpy(-0.5, f->y, vec3_axpy(0.7, f->x, f->origin)));
         parab_fit g;
         sd_error e2;
-        if (parab_fit_patch(&t->patch, &p->parab, &o2, &a2, &g, &e2)) {
+        if (parab_fit_patch(fitted, &p->parab, &o2, &a2, &g, &e2)) {
             tz_warn(t, 1, "the search from a perturbed start failed: %s", e2.msg);
         } else {
             t->restart_move_mm = vec3_dist(g.origin, f->origin);
@@ -311,6 +355,16 @@ json_t *frame_result_json(const frame_result *r, const frame_params *p)
     json_object_set_new(se, "select_distance_mm", num(t->patch.distance_used));
     if (p->select.mode == ARTIC_SPHERE)
         json_object_set_new(se, "sphere", jsonio_from_vector(p->select.sphere, 4));
+    json_t *cp = json_object();
+    json_object_set_new(cp, "mirror_concave", json_boolean(p->complete));
+    if (p->complete) {
+        json_object_set_new(cp, "vertices", json_integer((json_int_t)t->completed.n));
+        json_object_set_new(cp, "faces", json_integer((json_int_t)t->completed.nf));
+        json_object_set_new(cp, "area_mm2", json_real(t->completed.area));
+        json_object_set_new(cp, "bin_mm", json_real(p->complete_bin));
+        json_object_set_new(cp, "tolerance_mm", json_real(p->complete_tol));
+    }
+    json_object_set_new(se, "completion", cp);
     json_object_set_new(se, "window", json_boolean(p->parab.window));
     json_object_set_new(se, "window_used", json_boolean(f->window_used));
     json_object_set_new(se, "window_taper_mm", json_real(p->parab.taper));

@@ -8,8 +8,10 @@
  * if x.p < 0, origin the centre of the convex circle, either the circle
  * fitted to the convex profile (FRAME_RADIUS_CIRCLE, default: unbiased
  * for a circular arc) or the thesis's vertex - r z_P with r = 1/(2|p_a|)
- * (eq. 3.32). All in the reference image's millimetres; every frame
- * right-handed. */
+ * (eq. 3.32). Optionally (complete) the paraboloid is fitted once more on
+ * V_S completed mirror-symmetric along the concave direction
+ * (patch_mirror.h), the convex circle still on V_S. All in the reference
+ * image's millimetres; every frame right-handed. */
 #ifndef SADDLE_FRAME_H
 #define SADDLE_FRAME_H
 
@@ -31,6 +33,10 @@ typedef struct {
     double ambiguity;           /* relative eigenvalue gap flagged as ambiguous [0.05] */
     size_t min_vertices;        /* fewer articular vertices are flagged [100] */
     int restart_check;          /* rerun the TZ search from a perturbed start and compare [1] */
+    int complete;               /* fit the paraboloid again on V_S completed mirror-symmetric along the
+                                   concave direction (patch_mirror.h) [0] */
+    double complete_bin;        /* its cell size, mm [0.5] */
+    double complete_tol;        /* its distance from the fitted surface, mm [0.5] */
 } frame_params;
 
 typedef struct {
@@ -41,8 +47,9 @@ typedef struct {
 
 typedef struct {
     bone_frame f;               /* the TZ frame (SPEC §4 step 4) */
-    artic_patch patch;
-    parab_fit fit;              /* the paraboloid frame (origin, x_P convex, y_P, z_P out) */
+    artic_patch patch;          /* V_S */
+    artic_patch completed;      /* V_S completed (patch_mirror.h) if asked for, else n = 0 */
+    parab_fit fit;              /* on V_S, or on the completed patch */              /* the paraboloid frame (origin, x_P convex, y_P, z_P out) */
     double r;                   /* radius used for the origin */
     frame_radius radius_used;   /* how (circle unless there is no convex direction) */
     double r_paraboloid;        /* 1/(2|p_a|), eq. 3.32 */

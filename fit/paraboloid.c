@@ -27,6 +27,14 @@ void parab_free(parab_fit *f)
     }
 }
 
+double parab_height(const parab_fit *f, double x, double y)
+{
+    const double *q = f->q, *c = f->q4;
+    double x2 = x * x, y2 = y * y;
+    return q[0] * x2 + q[1] * x * y + q[2] * y2 + q[3] * x + q[4] * y + q[5] + c[0] * x2 * x2 + c[1] * x2 * x * y +
+           c[2] * x2 * y2 + c[3] * x * y * y2 + c[4] * y2 * y2;
+}
+
 /* ------------------------------------------------------------ small dense */
 
 /* Solve the symmetric positive definite system a x = b (n <= 11) by

@@ -57,7 +57,8 @@
  * lopsided in that direction about the true vertex removes the bias (17 of
  * 18 origins within 0.3 mm); the same mirror window about the fitted vertex,
  * iterated to its fixed point, does not (13 of 18), nor does a robust
- * (biweight) reweighting (8-11 of 18).
+ * (biweight) reweighting (8-11 of 18). Completing V_S to be symmetric in
+ * that direction (patch_mirror.h, frame.h) does: 18 of 18, mean 0.00 mm.
  *
  * Symmetric window (default; --window off: all of V_S): the automatic
  * selection V_S (SPEC §4 step 1) is where MC1 happens to be close, so it
@@ -142,6 +143,10 @@ sd_status parab_fit_patch(const artic_patch *pt, const parab_params *p, const ve
                           const mat3 *start_axes, parab_fit *out, sd_error *err);
 
 void parab_free(parab_fit *f);
+
+/* The fitted surface's height above the paraboloid frame's xy-plane at
+ * (x, y) in that frame, mm: the quadric and, if fitted, the quartic terms. */
+double parab_height(const parab_fit *f, double x, double y);
 
 /* The weighted least-squares quadric of eq. 3.29 in the frame (origin,
  * axes rows x, y, z): q[6] = p_a..p_f and the residual sum of squares.

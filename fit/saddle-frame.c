@@ -44,6 +44,13 @@ static void usage(void)
            "                        [quadric]\n"
            "  --window on|off       fit in the part of V_S symmetric about the vertex [on]\n"
            "  --taper T             window weight ramp inside its edge, mm [2]\n"
+           "  --complete mirror|off fit again on V_S completed by the TZ vertices whose mirror\n"
+           "                        image along the concave direction lies in V_S and that lie\n"
+           "                        near the fitted surface, so that the patch covers both\n"
+           "                        rims of the valley alike (best with --terms quartic\n"
+           "                        --window off; the convex circle is still fitted to V_S) [off]\n"
+           "  --complete-bin B      cell of the mirror test, mm [0.5]\n"
+           "  --complete-tol T      distance from the fitted surface, mm [0.5]\n"
            "  --radius circle|paraboloid\n"
            "                        the convex circle: fitted to the convex profile of V_S\n"
            "                        (unbiased for a circular arc), or r = 1/(2|p_a|) of\n"
@@ -99,7 +106,7 @@ static int read_vertex_list(const char *path, uint32_t **out, size_t *n, sd_erro
 
 int main(int argc, char **argv)
 {
-    enum { O_DIST = 1, O_EXTRA, O_SPHERE, O_VERTS, O_TERMS, O_WINDOW, O_TAPER, O_RADIUS, O_PCA, O_AMB, O_MINV, O_NORESTART, O_PATCH, O_REPORT,
+    enum { O_DIST = 1, O_EXTRA, O_SPHERE, O_VERTS, O_TERMS, O_WINDOW, O_TAPER, O_COMPLETE, O_CBIN, O_CTOL, O_RADIUS, O_PCA, O_AMB, O_MINV, O_NORESTART, O_PATCH, O_REPORT,
            O_HELP };
     static const struct option opts[] = {{"select-distance", required_argument, 0, O_DIST},
                                          {"select-extra", required_argument, 0, O_EXTRA},
@@ -108,6 +115,9 @@ int main(int argc, char **argv)
                                          {"terms", required_argument, 0, O_TERMS},
                                          {"window", required_argument, 0, O_WINDOW},
                                          {"taper", required_argument, 0, O_TAPER},
+                                         {"complete", required_argument, 0, O_COMPLETE},
+                                         {"complete-bin", required_argument, 0, O_CBIN},
+                                         {"complete-tol", required_argument, 0, O_CTOL},
                                          {"radius", required_argument, 0, O_RADIUS},
                                          {"pca", required_argument, 0, O_PCA},
                                          {"ambiguity", required_argument, 0, O_AMB},
@@ -164,6 +174,22 @@ int main(int argc, char **argv)
         case O_TAPER:
             if (cli_double(optarg, &p.parab.taper) || !(p.parab.taper >= 0))
                 return cli_usage(VERB, "--taper: expected a number of mm >= 0, got \"%s\"", optarg);
+            break;
+        case O_COMPLETE:
+            if (strcmp(optarg, "mirror") == 0)
+                p.complete = 1;
+            else if (strcmp(optarg, "off") == 0)
+                p.complete = 0;
+            else
+                return cli_usage(VERB, "--complete: expected mirror or off, got \"%s\"", optarg);
+            break;
+        case O_CBIN:
+            if (cli_double(optarg, &p.complete_bin) || !(p.complete_bin > 0))
+                return cli_usage(VERB, "--complete-bin: expected a positive number of mm, got \"%s\"", optarg);
+            break;
+        case O_CTOL:
+            if (cli_double(optarg, &p.complete_tol) || !(p.complete_tol > 0))
+                return cli_usage(VERB, "--complete-tol: expected a positive number of mm, got \"%s\"", optarg);
             break;
         case O_RADIUS:
             if (strcmp(optarg, "paraboloid") == 0)
@@ -287,6 +313,9 @@ int main(int argc, char **argv)
         json_object_set_new(par, "terms", json_string(p.parab.quartic ? "quartic" : "quadric"));
         json_object_set_new(par, "window", json_boolean(p.parab.window));
         json_object_set_new(par, "taper", json_real(p.parab.taper));
+        json_object_set_new(par, "complete", json_string(p.complete ? "mirror" : "off"));
+        json_object_set_new(par, "complete_bin", json_real(p.complete_bin));
+        json_object_set_new(par, "complete_tol", json_real(p.complete_tol));
         json_object_set_new(par, "radius", json_string(p.radius == FRAME_RADIUS_CIRCLE ? "circle" : "paraboloid"));
         json_object_set_new(par, "pca", json_string(p.pca == PCA_VERTICES ? "vertices" : "surface"));
         json_object_set_new(par, "ambiguity", json_real(p.ambiguity));

@@ -4,11 +4,12 @@ pipeline/Makefile makes them (saddle-ingest, then per bone saddle-smooth
 
 Phantom (seeds 1-9, with and without 5 % boundary noise; seeds 4 and 5
 were 3.2 and 2.4 deg off with the quadric of eq. 3.27 alone in a symmetric
-window, 0.36 and 0.38 deg with the quartic terms): the TZ frame's origin
-within 0.3 mm of truth.json's along x_TZ and y_TZ and 0.45 mm overall (the
-acceptance's 0.3 mm overall is printed, met or not: the vertex's place along
-the concave direction z_TZ is set by the surface's third-order shape), its
-axes within 1.5 deg, r within 5 % of rho; MC1 (and MC2, MC3) within 1 deg and 0.2 mm of the PCA of the analytic
+window, 0.36 and 0.38 deg with the quartic terms), fitted with the quartic
+terms on V_S completed mirror-symmetric along the concave direction
+(--complete mirror; without it the origin lies -0.19 mm off along z_TZ on
+average and 6 of the 18 miss 0.3 mm): the TZ frame's origin within 0.3 mm
+of truth.json's, its axes within 1.5 deg, r within 5 % of rho; MC1 (and
+MC2, MC3) within 1 deg and 0.2 mm of the PCA of the analytic
 bones; right-handed frames; the sign rules of SPEC §4 checked from the
 meshes; the paraboloid's coefficients and convergence figures; the
 articular patch (--patch) one connected piece near and facing MC1.
@@ -19,8 +20,10 @@ A voxelised ball as TZ (convex-convex) is reported `saddle: false`, a
 voxelised ellipsoid of revolution as MC3 `ambiguous: true`, a tiny selection
 is flagged. Real bones (../shared/data/opensim-hand, voxelised by
 scripts/real-subject): frames exist and are right-handed, the TZ patch is a
-single piece facing MC1 and a saddle; a left-hand copy (mirrored reference
-volume, ingested with --side left) gives the same frames. Stage conventions:
+single piece facing MC1 and a saddle, with the default fit and with the
+phantom's (where the completion moves the origin under 0.2 mm); a left-hand
+copy (mirrored reference volume, ingested with --side left) gives the same
+frames with both. Stage conventions:
 --help, exit 2 on usage errors, 3 on invalid data (no output left),
 deterministic bytes, the --report side file."""
 import json
@@ -72,8 +75,11 @@ def surfaces(volume, outdir, bones=BONES):
 
 # The phantom's TZ is fitted with the quartic terms in all of V_S (the default,
 # eq. 3.27's quadric in a symmetric window, reads 3.2 deg on seed 4 and
-# 3.8 deg on seed 8 with noise); the real bones with the default.
+# 3.8 deg on seed 8 with noise), completed mirror-symmetric along the concave
+# direction (fit/patch_mirror.h); the real bones with the default and with
+# that. The exact-surface case fits V_S as it is (QUARTIC).
 QUARTIC = ("--terms", "quartic", "--window", "off")
+COMPLETE = QUARTIC + ("--complete", "mirror")
 
 
 def run_frame(d, *opts, out="frame.json"):
@@ -202,7 +208,7 @@ def phantom_case(seed, noise):
     vol = os.path.join(d, "reference.nii.gz")
     stage("ingest", "--bones", "tz,mc1,mc2,mc3", os.path.join(d, "subject", "reference.nii.gz"), vol)
     surfaces(vol, d)
-    fr = run_frame(d, *QUARTIC)
+    fr = run_frame(d, *COMPLETE)
     with open(os.path.join(d, "subject", "truth.json")) as fp:
         truth = json.load(fp)
     res = {}
@@ -219,23 +225,30 @@ def phantom_case(seed, noise):
     # The origin's error along z_TZ (the concave direction) is where the
     # paraboloid's vertex sits along the concave parabola, which only the
     # third-order shape of the patch decides (see fit/paraboloid.h and
-    # exact_surface_case); on these 18 cases it is -0.36 to +0.13 mm, mean
-    # -0.19: V_S reaches |z| ~ 9.6 mm, into the rounded edge of the TZ block
-    # where the surface leaves the analytic saddle (that rim alone, on exact
-    # vertices, moves the origin -0.18 mm on average), and the surfaces'
-    # third-order error scatters it by 0.12 mm (SD). Along x_TZ and y_TZ (the
-    # convex circle's centre and radius) it is well determined.
-    print("%s: acceptance 1 (TZ origin within 0.3 mm): %s" % (name, "met" if res["TZ"][0] <= 0.3 else "NOT met"))
-    check(abs(loc[0]) <= 0.3 and abs(loc[1]) <= 0.3,
-          "%s: TZ origin within 0.3 mm of truth along x_TZ and y_TZ (%.3f, %.3f)" % (name, loc[0], loc[1]))
-    check(res["TZ"][0] <= 0.45, "%s: TZ origin within 0.45 mm of truth (%.3f; along z_TZ %.3f)"
-          % (name, res["TZ"][0], loc[2]))
+    # exact_surface_case). V_S alone reaches |z| ~ 9.6 mm, further on one
+    # side than the other, into the rounded edge of the TZ block where the
+    # surface leaves the analytic saddle: fitted on it the origin lies -0.36
+    # to +0.13 mm off along z_TZ (mean -0.19). Completed mirror-symmetric
+    # it is -0.22 to +0.16 mm off (mean 0.00, SD 0.07).
+    check(res["TZ"][0] <= 0.3, "%s: TZ origin within 0.3 mm of truth (%.3f; in the true frame %s)"
+          % (name, res["TZ"][0], np.round(loc, 3)))
+    comp = tz["selection"]["completion"]
+    check(comp["mirror_concave"] and tz["selection"]["vertices"] < comp["vertices"] < 1.2 * tz["selection"]["vertices"],
+          "%s: V_S (%d vertices) completed by a few per cent (%d)" % (name, tz["selection"]["vertices"],
+                                                                    comp["vertices"]))
     check(res["TZ"][1] <= 1.5, "%s: TZ axes within 1.5 deg of truth (acceptance: 2 deg) (%.2f)" % (name, res["TZ"][1]))
     check(tz["paraboloid"]["terms"] == "quartic" and not tz["selection"]["window_used"],
-          "%s: the quartic fit (--terms quartic --window off): quartic terms, all of V_S" % name)
+          "%s: the quartic fit (--terms quartic --window off): quartic terms, every vertex" % name)
     check(abs(tz["r"] - rho) <= 0.05 * rho, "%s: r = %.3f within 5 %% of rho = %g" % (name, tz["r"], rho))
-    check(abs(tz["r_paraboloid"] - rho) <= 0.05 * rho,
-          "%s: eq. 3.32's r = %.3f also within 5 %%" % (name, tz["r_paraboloid"]))
+    # V_S as selected, not completed: eq. 3.32's r (the completed patch's
+    # far rim, where the block rounds off, curves its p_a: up to 5.5 % large),
+    # and the origin without the completion, for comparison
+    fq = run_frame(d, *QUARTIC, out="frame-quartic.json")["TZ"]
+    check(abs(fq["r_paraboloid"] - rho) <= 0.05 * rho,
+          "%s: eq. 3.32's r = %.3f on V_S also within 5 %%" % (name, fq["r_paraboloid"]))
+    print("%s: on V_S as selected (%s) the TZ origin is %.3f mm off, along z_TZ %.3f"
+          % (name, " ".join(QUARTIC), np.linalg.norm(np.array(fq["origin"]) - np.array(truth["tz_frame"])[:3, 3]),
+             (np.array(fq["origin"]) - np.array(truth["tz_frame"])[:3, 3]) @ np.array(truth["tz_frame"])[:3, 2]))
     for b in ("MC1", "MC2", "MC3"):
         check(res[b][0] <= 0.2 and res[b][1] <= 1.0,
               "%s: %s within 0.2 mm and 1 deg of the analytic PCA (%.3f mm, %.2f deg)" % (name, b, *res[b]))
@@ -387,6 +400,23 @@ def real_case():
           % tz["convergence"]["restart_move_mm"])
     mesh = check_conventions("real bones", d, fr)
     check_patch("real bones", d, fr, mesh)
+    # the phantom's fit on the real TZ: the completion is a small change there
+    fq = run_frame(d, *QUARTIC, out="frame-quartic.json")
+    fc = run_frame(d, *COMPLETE, out="frame-complete.json")
+    tq, tc = fq["TZ"], fc["TZ"]
+    move = float(np.linalg.norm(np.array(tc["origin"]) - np.array(tq["origin"])))
+    turn = max(angle_deg(np.array(tc["axes"])[i], np.array(tq["axes"])[i]) for i in range(3))
+    print("real bones, %s: TZ r %.3f, origin moved %.3f mm and axes %.2f deg by the completion (V_S %d -> %d "
+          "vertices), warnings %s" % (" ".join(COMPLETE), tc["r"], move, turn, tc["selection"]["vertices"],
+                                      tc["selection"]["completion"]["vertices"], tc["warnings"]))
+    check(tc["saddle"] and not tc["ambiguous"] and tc["convergence"]["restart_move_mm"] < 1e-6,
+          "real bones, completed: a saddle, nothing ambiguous, converged (restart %.1e mm)"
+          % tc["convergence"]["restart_move_mm"])
+    check(tc["selection"]["vertices"] < tc["selection"]["completion"]["vertices"] < 1.3 * tc["selection"]["vertices"]
+          and move < 0.2 and turn < 2.0 and abs(tc["r"] - tq["r"]) < 0.05 * tq["r"],
+          "real bones: the completion changes the quartic fit a little (%.3f mm, %.2f deg, r %.3f -> %.3f)"
+          % (move, turn, tq["r"], tc["r"]))
+    check_conventions("real bones, completed", d, fc)
 
     # left hand: the same scan mirrored (x -> -x in scanner space, the data
     # flipped along i so that the voxel order differs too), ingested as left
@@ -410,6 +440,11 @@ def real_case():
     check(do < 1e-4 and da < 1e-4 and dr < 1e-4,
           "mirrored (left-hand) subject: the same frames once ingest has mirrored it back (%.1e mm, %.1e deg)"
           % (do, da))
+    flc = run_frame(dl, *COMPLETE, out="frame-complete.json")
+    do = max(np.linalg.norm(np.array(flc[b]["origin"]) - np.array(fc[b]["origin"])) for b in TRUTH_KEY)
+    da = max(angle_deg(np.array(flc[b]["axes"])[i], np.array(fc[b]["axes"])[i]) for b in TRUTH_KEY for i in range(3))
+    check(do < 1e-4 and da < 1e-4 and abs(flc["TZ"]["r"] - fc["TZ"]["r"]) < 1e-4,
+          "mirrored (left-hand) subject, completed: the same frames (%.1e mm, %.1e deg)" % (do, da))
 
 
 def conventions(d):
@@ -420,6 +455,7 @@ def conventions(d):
           "--help shows the options with defaults")
     for bad in ([], ["--window", "maybe", "a", "b", "c", "d", "e"], ["--terms", "cubic", "a", "b", "c", "d", "e"],
                 ["--bogus"], ["--select-distance", "-1"],
+                ["--complete", "both", "a", "b", "c", "d", "e"], ["--complete-tol", "0", "a", "b", "c", "d", "e"],
                 ["a.ply", "b.ply"], ["--select-sphere", "1,2,3", "a", "b", "c", "d", "e"]):
         r = st.run("frame", *bad)
         check(r.returncode == 2 and r.stderr.startswith("saddle-frame: "), "usage error %s: exit 2" % bad)

@@ -1,6 +1,7 @@
 /* Bone frames (SPEC §4): the paraboloid fit of eq. 3.27-3.32 on analytic
  * saddle patches in a random pose (recovered to 1e-6, r exact), the
- * articular selection on two spheres, the PCA frames and their sign rules
+ * articular selection on two spheres, V_S's mirror completion on a grid
+ * whose answer is known cell by cell, the PCA frames and their sign rules
  * on analytic ellipsoids, and the ambiguity flags. */
 #include <math.h>
 #include <stdint.h>
@@ -13,6 +14,7 @@
 #include "geom.h"
 #include "mesh.h"
 #include "paraboloid.h"
+#include "patch_mirror.h"
 #include "pca_frame.h"
 
 #define PI 3.14159265358979323846
@@ -112,6 +114,92 @@ static void ellipsoid(mesh *m, double ax, double ay, double az, int nlat, int nl
 }
 
 static double axis_err(vec3 a, vec3 b) { return vec3_norm(vec3_sub(a, b)); }
+
+/* ------------------------------------------------------ mirror completion */
+
+/* A saddle z = a u² + c v² sampled at the centres of 0.5 mm cells (u, v
+ * = ±0.25, ±0.75, ...; |u| <= 7.75, |v| <= 9.75) in a random pose, V_S
+ * lopsided along the concave direction v: |u| <= 5.75, -4.75 <= v <= 8.75.
+ * The fit on V_S is exact, so with 0.5 mm cells the completion is known
+ * vertex by vertex: V_S and its mirror image, |u| <= 5.75 with -8.75 <= v
+ * < -4.75, except where a 1 mm step (beyond the 0.5 mm tolerance) has been
+ * put into the surface: u > 3 and v < -7. */
+static int grid_index(double u, double v) { return (int)lround((v + 9.75) / 0.5) * 32 + (int)lround((u + 7.75) / 0.5); }
+
+static void test_mirror_completion(rng *r)
+{
+    sd_error err;
+    mesh m;
+    mat3 R = rnd_rot(r);
+    vec3 t = vec3_make(30 * rnd(r), -20 * rnd(r), 10 * rnd(r));
+    saddle_patch(&m, -0.025, 0.0357, -7.75, 7.75, -9.75, 9.75, 31, 39, R, t);
+    vec3 nz = mat3_apply(R, vec3_make(0, 0, 1));
+    uint32_t *sel = malloc(m.nv * sizeof *sel);
+    size_t ns = 0;
+    for (int j = 0; j < 40; j++)
+        for (int i = 0; i < 32; i++) {
+            double u = -7.75 + 0.5 * i, v = -9.75 + 0.5 * j;
+            int k = grid_index(u, v);
+            if (u > 3 && v < -7) {
+                double *p = m.v + 3 * k;
+                p[0] += nz.x, p[1] += nz.y, p[2] += nz.z;
+            }
+            if (fabs(u) <= 5.75 && v >= -4.75 && v <= 8.75)
+                sel[ns++] = (uint32_t)k;
+        }
+    artic_params ap;
+    artic_defaults(&ap);
+    ap.mode = ARTIC_VERTICES;
+    ap.vertices = sel;
+    ap.nvertices = ns;
+    artic_patch vs;
+    CHECK(artic_select(&m, NULL, &ap, &vs, &err) == SD_OK);
+    CHECK(vs.n == 24 * 28);
+    parab_params pp;
+    parab_defaults(&pp);
+    pp.quartic = 1;
+    pp.window = 0;
+    parab_fit f;
+    CHECK(parab_fit_patch(&vs, &pp, NULL, NULL, &f, &err) == SD_OK);
+    CHECK(vec3_dist(f.origin, t) < 1e-6);
+    uint32_t *idx;
+    size_t n;
+    CHECK(patch_mirror_complete(&m, &vs, &f, 0.5, 0.5, &idx, &n, &err) == SD_OK);
+    unsigned char *want = calloc(m.nv, 1), *got = calloc(m.nv, 1);
+    size_t nwant = 0;
+    for (int j = 0; j < 40; j++)
+        for (int i = 0; i < 32; i++) {
+            double u = -7.75 + 0.5 * i, v = -9.75 + 0.5 * j;
+            int in_vs = fabs(u) <= 5.75 && v >= -4.75 && v <= 8.75;
+            int mirrored = fabs(u) <= 5.75 && v >= -8.75 && v < -4.75 && !(u > 3 && v < -7);
+            want[grid_index(u, v)] = (unsigned char)(in_vs || mirrored);
+            nwant += in_vs || mirrored;
+        }
+    CHECK(nwant == 24 * 36 - 6 * 4);
+    int ascending = 1;
+    for (size_t k = 0; k < n; k++) {
+        got[idx[k]] = 1;
+        ascending &= k == 0 || idx[k] > idx[k - 1];
+    }
+    CHECK(ascending);
+    CHECK(n == nwant);
+    CHECK(memcmp(want, got, m.nv) == 0);
+    printf("mirror completion: V_S %lu vertices, completed %lu (expected %lu)\n", (unsigned long)vs.n,
+           (unsigned long)n, (unsigned long)nwant);
+    free(idx);
+    /* a larger tolerance takes the step too; bad arguments are refused */
+    CHECK(patch_mirror_complete(&m, &vs, &f, 0.5, 1.5, &idx, &n, &err) == SD_OK);
+    CHECK(n == 24 * 36);
+    free(idx);
+    CHECK(patch_mirror_complete(&m, &vs, &f, 0.0, 0.5, &idx, &n, &err) == SD_EUSAGE && !idx && n == 0);
+    CHECK(patch_mirror_complete(&m, &vs, &f, 0.5, NAN, &idx, &n, &err) == SD_EUSAGE);
+    free(want);
+    free(got);
+    free(sel);
+    parab_free(&f);
+    artic_free(&vs);
+    mesh_free(&m);
+}
 
 /* ------------------------------------------------- paraboloid, exact data */
 
@@ -499,6 +587,10 @@ int main(void)
 {
     test_paraboloid();
     test_selection();
+    {
+        rng r = {7};
+        test_mirror_completion(&r);
+    }
     test_pca();
     test_frames();
     return check_done("test_frame_fit");
