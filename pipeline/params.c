@@ -49,6 +49,7 @@ static const param_def defs[] = {
     {"frames", "select_sphere", "frame", "--select-sphere", P_NUMBERS, NULL, -1e6, 1e6, "4"},
     {"frames", "terms", "frame", "--terms", P_CHOICE, NULL, 0, 0, "quadric|quartic"},
     {"frames", "window", "frame", "--window", P_CHOICE, NULL, 0, 0, "on|off"},
+    {"frames", "complete", "frame", "--complete", P_CHOICE, NULL, 0, 0, "mirror|off"},
     {"model", "gravity", "assemble", "--gravity", P_NUMBER, NULL, -1e6, 1e6, NULL},
     {"model", "mc1_attachment_shift", "assemble", "--mc1-attachment-shift", P_NUMBER_OR_CHOICE, "auto", -50, 50, "auto"},
     {"model", "tz_attachment_shift", "assemble", "--tz-attachment-shift", P_NUMBER_OR_CHOICE, "apex", -50, 50, "apex"},

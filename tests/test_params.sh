@@ -40,7 +40,11 @@ ok "model: 0 and 0 give SPEC's table as printed" 'grep -q -- "--tz-attachment-sh
 ok "the sample phantom's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/phantom.json" "$tmp/ph" && grep -q -- "--mc1-attachment-shift auto" $tmp/ph/assemble.args && grep -q -- "--tz-attachment-shift apex" $tmp/ph/assemble.args'
 ok "the real-anatomy sample's settings are a valid subject.json" '"$bin/saddle-params" "${SADDLE_SOURCE:-.}/data/subjects/opensim-hand.json" "$tmp/oh" && grep -q -- "--mc1-attachment-shift auto" $tmp/oh/assemble.args && grep -q -- "--tz-attachment-shift apex" $tmp/oh/assemble.args'
 
-for bad in '{"surface": {}}' '{"surfaces": {"crop_distance": "4"}}' '{"surfaces": {"reference_box": 2.5}}' \
+echo '{"frames": {"terms": "quartic", "window": "off", "complete": "mirror"}}' > "$tmp/fr.json"
+"$bin/saddle-params" "$tmp/fr.json" "$tmp/fr"
+ok "frames.terms, window, complete reach saddle-frame" '[ "$(cat $tmp/fr/frame.args)" = "--terms quartic --window off --complete mirror" ]'
+
+for bad in '{"frames": {"complete": "both"}}' '{"surface": {}}' '{"surfaces": {"crop_distance": "4"}}' '{"surfaces": {"reference_box": 2.5}}' \
            '{"side": "up"}' '{"labels": {"mc4": 5}}' '{"surfaces": {"crop_box": [1, 2]}}' '[1]' '{' \
            '{"model": {"mc1_attachment_shift": "up"}}' '{"model": {"mc1_attachment_shift": 51}}' \
            '{"model": {"tz_attachment_shift": "auto"}}' '{"model": {"tz_attachment_shift": -60}}'; do
