@@ -62,6 +62,8 @@ static void usage(void)
            "  --min-vertices N      fewer articular vertices are flagged [100]\n"
            "  --no-restart-check    skip the rerun of the TZ search from a perturbed start\n"
            "  --patch F.ply         also write the articular patch V_S (an open mesh)\n"
+           "  --fitted-patch F.ply  also write the patch the paraboloid was fitted to (V_S, or\n"
+           "                        V_S and its completion with --complete mirror)\n"
            "  --report F            JSON side file: parameters and summary\n"
            "  --help                this text\n"
            "\n"
@@ -104,9 +106,22 @@ static int read_vertex_list(const char *path, uint32_t **out, size_t *n, sd_erro
     return SD_OK;
 }
 
+static sd_status write_patch(const char *path, const artic_patch *pt, sd_error *err)
+{
+    mesh pm = {0};
+    sd_status s = mesh_alloc(&pm, pt->n, pt->nf, err);
+    if (!s) {
+        memcpy(pm.v, pt->p, 3 * pt->n * sizeof *pm.v);
+        memcpy(pm.f, pt->f, 3 * pt->nf * sizeof *pm.f);
+        s = mesh_write(path, &pm, err);
+    }
+    mesh_free(&pm);
+    return s;
+}
+
 int main(int argc, char **argv)
 {
-    enum { O_DIST = 1, O_EXTRA, O_SPHERE, O_VERTS, O_TERMS, O_WINDOW, O_TAPER, O_COMPLETE, O_CBIN, O_CTOL, O_RADIUS, O_PCA, O_AMB, O_MINV, O_NORESTART, O_PATCH, O_REPORT,
+    enum { O_DIST = 1, O_EXTRA, O_SPHERE, O_VERTS, O_TERMS, O_WINDOW, O_TAPER, O_COMPLETE, O_CBIN, O_CTOL, O_RADIUS, O_PCA, O_AMB, O_MINV, O_NORESTART, O_PATCH, O_FITTED, O_REPORT,
            O_HELP };
     static const struct option opts[] = {{"select-distance", required_argument, 0, O_DIST},
                                          {"select-extra", required_argument, 0, O_EXTRA},
@@ -124,12 +139,13 @@ int main(int argc, char **argv)
                                          {"min-vertices", required_argument, 0, O_MINV},
                                          {"no-restart-check", no_argument, 0, O_NORESTART},
                                          {"patch", required_argument, 0, O_PATCH},
+                                         {"fitted-patch", required_argument, 0, O_FITTED},
                                          {"report", required_argument, 0, O_REPORT},
                                          {"help", no_argument, 0, O_HELP},
                                          {0, 0, 0, 0}};
     frame_params p;
     frame_defaults(&p);
-    const char *report_path = NULL, *verts_path = NULL, *patch_path = NULL;
+    const char *report_path = NULL, *verts_path = NULL, *patch_path = NULL, *fitted_path = NULL;
     int modes = 0;
     long lv;
     opterr = 0;
@@ -222,6 +238,9 @@ int main(int argc, char **argv)
         case O_PATCH:
             patch_path = optarg;
             break;
+        case O_FITTED:
+            fitted_path = optarg;
+            break;
         case O_REPORT:
             report_path = optarg;
             break;
@@ -281,18 +300,12 @@ int main(int argc, char **argv)
         s = jsonio_write(out_path, doc, &err);
         json_decref(doc);
     }
-    if (!s && patch_path) {
-        mesh pm = {0};
-        const artic_patch *pt = &res.tz.patch;
-        s = mesh_alloc(&pm, pt->n, pt->nf, &err);
-        if (!s) {
-            memcpy(pm.v, pt->p, 3 * pt->n * sizeof *pm.v);
-            memcpy(pm.f, pt->f, 3 * pt->nf * sizeof *pm.f);
-            s = mesh_write(patch_path, &pm, &err);
-        }
-        mesh_free(&pm);
-        if (s)
-            remove(out_path);
+    if (!s && patch_path && (s = write_patch(patch_path, &res.tz.patch, &err)))
+        remove(out_path);
+    if (!s && fitted_path && (s = write_patch(fitted_path, p.complete ? &res.tz.completed : &res.tz.patch, &err))) {
+        remove(out_path);
+        if (patch_path)
+            remove(patch_path);
     }
     if (!s && report_path) {
         json_t *r = report_new(VERB);
@@ -347,6 +360,8 @@ int main(int argc, char **argv)
             remove(out_path);
             if (patch_path)
                 remove(patch_path);
+            if (fitted_path)
+                remove(fitted_path);
         }
     }
     if (have_res)

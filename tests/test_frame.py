@@ -83,7 +83,8 @@ COMPLETE = QUARTIC + ("--complete", "mirror")
 
 
 def run_frame(d, *opts, out="frame.json"):
-    args = list(opts) + ["--patch", os.path.join(d, "patch.ply"), "--report", os.path.join(d, "frame-report.json")]
+    args = list(opts) + ["--patch", os.path.join(d, "patch.ply"), "--fitted-patch", os.path.join(d, "fitted.ply"),
+                         "--report", os.path.join(d, "frame-report.json")]
     args += [os.path.join(d, b + ".ply") for b in BONES] + [os.path.join(d, out)]
     stage("frame", *args)
     with open(os.path.join(d, out)) as fp:
@@ -236,6 +237,11 @@ def phantom_case(seed, noise):
     check(comp["mirror_concave"] and tz["selection"]["vertices"] < comp["vertices"] < 1.2 * tz["selection"]["vertices"],
           "%s: V_S (%d vertices) completed by a few per cent (%d)" % (name, tz["selection"]["vertices"],
                                                                     comp["vertices"]))
+    pv, _ = st.read_ply(os.path.join(d, "patch.ply"))
+    fv, ff = st.read_ply(os.path.join(d, "fitted.ply"))
+    dist, _ = cKDTree(fv).query(pv)
+    check(len(fv) == comp["vertices"] and len(ff) == comp["faces"] and dist.max() == 0 and components(ff, len(fv)) == 1,
+          "%s: --fitted-patch: the completed patch, one piece of %d vertices holding V_S's" % (name, len(fv)))
     check(res["TZ"][1] <= 1.5, "%s: TZ axes within 1.5 deg of truth (acceptance: 2 deg) (%.2f)" % (name, res["TZ"][1]))
     check(tz["paraboloid"]["terms"] == "quartic" and not tz["selection"]["window_used"],
           "%s: the quartic fit (--terms quartic --window off): quartic terms, every vertex" % name)
