@@ -121,8 +121,8 @@ static sd_status write_patch(const char *path, const artic_patch *pt, sd_error *
 
 int main(int argc, char **argv)
 {
-    enum { O_DIST = 1, O_EXTRA, O_SPHERE, O_VERTS, O_TERMS, O_WINDOW, O_TAPER, O_COMPLETE, O_CBIN, O_CTOL, O_RADIUS, O_PCA, O_AMB, O_MINV, O_NORESTART, O_PATCH, O_FITTED, O_REPORT,
-           O_HELP };
+    enum { O_DIST = 1, O_EXTRA, O_SPHERE, O_VERTS, O_TERMS, O_WINDOW, O_TAPER, O_COMPLETE, O_CBIN, O_CTOL, O_RADIUS,
+           O_PCA, O_AMB, O_MINV, O_NORESTART, O_PATCH, O_FITTED, O_REPORT, O_HELP };
     static const struct option opts[] = {{"select-distance", required_argument, 0, O_DIST},
                                          {"select-extra", required_argument, 0, O_EXTRA},
                                          {"select-sphere", required_argument, 0, O_SPHERE},
