@@ -49,7 +49,8 @@ typedef struct {
     bone_frame f;               /* the TZ frame (SPEC §4 step 4) */
     artic_patch patch;          /* V_S */
     artic_patch completed;      /* V_S completed (patch_mirror.h) if asked for, else n = 0 */
-    parab_fit fit;              /* on V_S, or on the completed patch */              /* the paraboloid frame (origin, x_P convex, y_P, z_P out) */
+    parab_fit fit;              /* the paraboloid frame (origin, x_P convex, y_P, z_P out), fitted on V_S or on
+                                   the completed patch */
     double r;                   /* radius used for the origin */
     frame_radius radius_used;   /* how (circle unless there is no convex direction) */
     double r_paraboloid;        /* 1/(2|p_a|), eq. 3.32 */
